@@ -1,0 +1,291 @@
+"""TWA1 wire protocol, version 1 (``PROTOCOL.md``): pure encode/decode, no I/O, no clock.
+
+Data channel: one UDP datagram = 40-byte big-endian header, ``S x C`` complex samples
+(sample-major, int16 or float32 I/Q), CRC-32 (``zlib.crc32``) of everything before it.
+Decoded samples are ``complex64`` of shape ``(S, C)`` in **fraction of digital full
+scale** (int16: counts / 32768; float32: as sent); multiply by ``full_scale_upa`` for
+pressure in micropascal. Decoding is vectorized (``numpy.frombuffer`` on the payload).
+
+The control channel's lines are in ``control``; reassembly of datagrams into analysis
+blocks in ``reassembly``. The error classes below serve all three.
+
+Every malformed input raises a subclass of ``ProtocolError`` whose ``reason`` is a short
+stable code (for health counters) and whose message carries the offending bytes in hex.
+Stream-level problems (gaps, duplicates, reordering, parameter or clock changes) are not
+errors of one datagram: ``reassembly.Reassembler`` counts and absorbs them.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from dataclasses import dataclass
+from enum import IntEnum, IntFlag
+from typing import ClassVar
+
+import numpy as np
+import numpy.typing as npt
+
+MAGIC = b"TWA1"
+VERSION = 1
+HEADER = struct.Struct(">4sBBBBIQIdHhf")  # 40 bytes, offsets as in PROTOCOL.md
+CRC = struct.Struct(">I")
+MIN_DATAGRAM_BYTES = HEADER.size + CRC.size  # 44
+MAX_DATAGRAM_BYTES = 65507  # largest UDP payload over IPv4
+INT16_FULL_SCALE = 32768.0  # counts at digital full scale
+HEX_LIMIT_BYTES = 48  # offending bytes shown in an error message
+
+DEFAULT_DATA_PORT = 5601
+DEFAULT_CONTROL_PORT = 5600
+
+
+class DataFlags(IntFlag):
+    """Header byte 5. Bits 3-7 are reserved (sent as 0, ignored on receipt)."""
+
+    CLIPPED = 1
+    PPS_LOCKED = 2
+    TEST_SIGNAL = 4
+
+
+class SampleFormat(IntEnum):
+    """Header byte 7; the value is also the payload bytes per real component / 2."""
+
+    INT16 = 1
+    FLOAT32 = 2
+
+
+_COMPONENT_BYTES = {SampleFormat.INT16: 2, SampleFormat.FLOAT32: 4}
+_WIRE_DTYPE: dict[SampleFormat, np.dtype[np.int16] | np.dtype[np.float32]] = {
+    SampleFormat.INT16: np.dtype(">i2"), SampleFormat.FLOAT32: np.dtype(">f4"),
+}
+
+
+def hex_excerpt(raw: bytes | bytearray | memoryview, limit: int = HEX_LIMIT_BYTES) -> str:
+    """``raw`` as hex, cut after ``limit`` bytes, with the total length."""
+    b = bytes(raw[:limit])
+    more = "..." if len(raw) > limit else ""
+    return f"{b.hex()}{more} ({len(raw)} bytes)"
+
+
+# ----------------------------------------------------------------------------- errors
+class ProtocolError(ValueError):
+    """Malformed input. ``reason`` is a stable short code; ``raw`` the offending bytes."""
+
+    reason: ClassVar[str] = "protocol"
+
+    def __init__(self, detail: str, raw: bytes | bytearray | memoryview = b"") -> None:
+        self.detail = detail
+        self.raw = bytes(raw)
+        super().__init__(f"{self.reason}: {detail}; bytes {hex_excerpt(self.raw)}")
+
+
+class TruncatedError(ProtocolError):
+    reason = "truncated"
+
+
+class OversizedError(ProtocolError):
+    reason = "oversized"
+
+
+class BadMagicError(ProtocolError):
+    reason = "bad_magic"
+
+
+class BadVersionError(ProtocolError):
+    reason = "bad_version"
+
+
+class BadFormatError(ProtocolError):
+    reason = "bad_format"
+
+
+class BadChannelsError(ProtocolError):
+    reason = "bad_channels"
+
+
+class EmptyError(ProtocolError):
+    reason = "empty"
+
+
+class LengthMismatchError(ProtocolError):
+    reason = "length_mismatch"
+
+
+class CrcError(ProtocolError):
+    reason = "crc"
+
+
+class BadFieldError(ProtocolError):
+    reason = "bad_field"
+
+
+class NonFiniteError(ProtocolError):
+    reason = "nonfinite"
+
+
+class BadLineError(ProtocolError):
+    reason = "bad_line"
+
+
+class UnknownCommandError(ProtocolError):
+    reason = "unknown_command"
+
+
+class BadArgumentError(ProtocolError):
+    reason = "bad_argument"
+
+
+class BadReplyError(ProtocolError):
+    reason = "bad_reply"
+
+
+class BadStatusError(ProtocolError):
+    reason = "bad_status"
+
+
+# ----------------------------------------------------------------------------- data datagrams
+@dataclass(frozen=True, slots=True, eq=False)
+class ArrayDatagram:
+    """One data datagram. ``iq``: (S, C) complex64, fraction of full scale; ``t_ns``: array
+    clock, ns since the Unix epoch, of sample 0; ``rate_hz``: complex rate per channel;
+    ``lo_hz``: mixing frequency (a tone at f appears at f - LO); ``gain_cdb``: analog gain
+    in hundredths of a dB; ``full_scale_upa``: pressure at digital full scale, uPa."""
+
+    seq: int
+    t_ns: int
+    rate_hz: int
+    lo_hz: float
+    iq: npt.NDArray[np.complex64]
+    flags: int = int(DataFlags.PPS_LOCKED)
+    sample_format: int = int(SampleFormat.INT16)
+    gain_cdb: int = 0
+    full_scale_upa: float = 1.0e6
+    version: int = VERSION
+
+    @property
+    def samples(self) -> int:
+        return int(self.iq.shape[0])
+
+    @property
+    def channels(self) -> int:
+        return int(self.iq.shape[1])
+
+    @property
+    def clipped(self) -> bool:
+        return bool(self.flags & DataFlags.CLIPPED)
+
+    @property
+    def pps_locked(self) -> bool:
+        return bool(self.flags & DataFlags.PPS_LOCKED)
+
+    @property
+    def test_signal(self) -> bool:
+        return bool(self.flags & DataFlags.TEST_SIGNAL)
+
+    @property
+    def gain_db(self) -> float:
+        return self.gain_cdb / 100.0
+
+
+def quantize_int16(iq: npt.ArrayLike) -> tuple[npt.NDArray[np.int16], bool]:
+    """Full-scale complex samples (S, C) -> int16 counts (S, C, 2) [I, Q] and a clipped flag.
+
+    Rounds to nearest (``round(x * 32768)``) and saturates to [-32768, 32767]."""
+    z = np.asarray(iq)
+    if z.ndim != 2:
+        raise ValueError(f"samples must be (S, C), got shape {z.shape}")
+    pairs = np.ascontiguousarray(z, dtype=np.complex128).view(np.float64).reshape(z.shape[0], z.shape[1], 2)
+    scaled = np.rint(pairs * INT16_FULL_SCALE)
+    if not np.isfinite(scaled).all():
+        raise ValueError("cannot quantize non-finite samples")
+    clipped = bool((scaled > 32767.0).any() or (scaled < -32768.0).any())
+    return np.clip(scaled, -32768.0, 32767.0).astype(np.int16), clipped
+
+
+def encode_datagram(d: ArrayDatagram) -> bytes:
+    """Datagram bytes for ``d``. Int16: quantizes and ORs ``CLIPPED`` into the flags if any
+    component saturated. Raises ``ValueError`` for values the header cannot carry."""
+    fmt = SampleFormat(d.sample_format)
+    iq = np.asarray(d.iq)
+    if iq.ndim != 2 or not (1 <= iq.shape[1] <= 255) or not (1 <= iq.shape[0] <= 0xFFFF):
+        raise ValueError(f"samples must be (S, C) with 1 <= S <= 65535, 1 <= C <= 255; got {iq.shape}")
+    flags = d.flags
+    if fmt is SampleFormat.INT16:
+        counts, clipped = quantize_int16(iq)
+        payload = counts.astype(">i2").tobytes()
+        flags |= DataFlags.CLIPPED if clipped else 0
+    else:
+        f = np.ascontiguousarray(iq, dtype=np.complex64).view(np.float32)
+        if not np.isfinite(f).all():
+            raise ValueError("float32 samples must be finite")
+        payload = f.astype(">f4").tobytes()
+    _check_range("seq", d.seq, 0, 0xFFFFFFFF)
+    _check_range("t_ns", d.t_ns, 0, 0xFFFFFFFFFFFFFFFF)
+    _check_range("rate_hz", d.rate_hz, 1, 0xFFFFFFFF)
+    _check_range("gain_cdb", d.gain_cdb, -0x8000, 0x7FFF)
+    _check_range("flags", flags, 0, 0xFF)
+    _check_range("version", d.version, 0, 0xFF)
+    if not (math.isfinite(d.lo_hz) and math.isfinite(d.full_scale_upa) and d.full_scale_upa > 0):
+        raise ValueError(f"need finite lo_hz and full_scale_upa > 0, got {d.lo_hz}, {d.full_scale_upa}")
+    head = HEADER.pack(
+        MAGIC, d.version, flags, iq.shape[1], int(fmt), d.seq, d.t_ns, d.rate_hz, d.lo_hz,
+        iq.shape[0], d.gain_cdb, d.full_scale_upa,
+    )
+    body = head + payload
+    if len(body) + CRC.size > MAX_DATAGRAM_BYTES:
+        raise ValueError(f"datagram of {len(body) + CRC.size} bytes exceeds {MAX_DATAGRAM_BYTES}")
+    return body + CRC.pack(zlib.crc32(body))
+
+
+def _check_range(name: str, value: int, lo: int, hi: int) -> None:
+    if not (isinstance(value, int) and lo <= value <= hi):
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+
+
+def decode_datagram(data: bytes | bytearray | memoryview) -> ArrayDatagram:
+    """Parse one datagram. Checks, in order: size, magic, version, sample format, channel
+    and sample counts, length against the header, CRC, header values, finite samples."""
+    n = len(data)
+    if n < MIN_DATAGRAM_BYTES:
+        raise TruncatedError(f"{n} bytes, the header and CRC alone take {MIN_DATAGRAM_BYTES}", data)
+    if n > MAX_DATAGRAM_BYTES:
+        raise OversizedError(f"{n} bytes, at most {MAX_DATAGRAM_BYTES}", data)
+    magic, version, flags, channels, fmt, seq, t_ns, rate, lo, samples, gain, fs = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise BadMagicError(f"magic {magic!r}, expected {MAGIC!r}", data)
+    if version != VERSION:
+        raise BadVersionError(f"version {version}, expected {VERSION}", data)
+    if fmt not in _COMPONENT_BYTES:
+        raise BadFormatError(f"sample format {fmt}, expected 1 (int16) or 2 (float32)", data)
+    if channels == 0:
+        raise BadChannelsError("channel count 0", data)
+    if samples == 0:
+        raise EmptyError("0 samples per channel", data)
+    sample_format = SampleFormat(fmt)
+    expected = MIN_DATAGRAM_BYTES + 2 * samples * channels * _COMPONENT_BYTES[sample_format]
+    if n != expected:
+        raise LengthMismatchError(
+            f"{n} bytes, header (S={samples}, C={channels}, format {fmt}) says {expected}", data)
+    (crc_rx,) = CRC.unpack_from(data, n - CRC.size)
+    crc = zlib.crc32(memoryview(data)[: n - CRC.size])
+    if crc != crc_rx:
+        raise CrcError(f"CRC 0x{crc_rx:08x} received, 0x{crc:08x} computed", data)
+    if rate == 0:
+        raise BadFieldError("sample rate 0 Hz", data)
+    if not math.isfinite(lo):
+        raise NonFiniteError(f"LO frequency {lo}", data)
+    if not (math.isfinite(fs) and fs > 0.0):
+        raise BadFieldError(f"full-scale pressure {fs} uPa", data)
+    count = 2 * samples * channels
+    wire = np.frombuffer(data, dtype=_WIRE_DTYPE[sample_format], count=count, offset=HEADER.size)
+    comp = wire.astype(np.float32)
+    if sample_format is SampleFormat.INT16:
+        comp *= np.float32(1.0 / INT16_FULL_SCALE)
+    elif not np.isfinite(comp).all():
+        bad = int(np.flatnonzero(~np.isfinite(comp))[0])
+        raise NonFiniteError(f"non-finite float at component {bad} (sample {bad // (2 * channels)})", data)
+    return ArrayDatagram(
+        seq=seq, t_ns=t_ns, rate_hz=rate, lo_hz=lo, iq=comp.view(np.complex64).reshape(samples, channels),
+        flags=flags, sample_format=fmt, gain_cdb=gain, full_scale_upa=fs, version=version,
+    )

@@ -1,0 +1,220 @@
+"""Reassembly of decoded TWA1 datagrams into fixed-length analysis blocks (pure, no clock).
+
+The stream-level half of the data channel (``PROTOCOL.md``, Receiver rules): sequence
+gaps, duplicates, bounded reordering, u32 wrap, parameter changes and time-stamp jumps.
+Every event is counted in ``Reassembler.counters``; a break resets the analysis window.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from drivers.hydrophone_array.protocol import ArrayDatagram, DataFlags
+
+SEQ_MODULUS = 1 << 32
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class AnalysisBlock:
+    """``N`` consecutive samples per channel from gap-free, parameter-constant datagrams.
+    ``iq``: (N, C) complex64, fraction of full scale; ``t_ns``: array time of sample 0;
+    the flags are OR (``clipped``, ``test_signal``) or AND (``pps_locked``) over the
+    contributing datagrams."""
+
+    t_ns: int
+    rate_hz: int
+    lo_hz: float
+    iq: npt.NDArray[np.complex64]
+    first_seq: int
+    gain_cdb: int
+    full_scale_upa: float
+    clipped: bool
+    pps_locked: bool
+    test_signal: bool
+
+    @property
+    def t_s(self) -> float:
+        return self.t_ns * 1e-9
+
+
+COUNTER_NAMES = (
+    "datagrams", "delivered", "blocks", "duplicates", "reordered", "late", "gaps", "lost_datagrams",
+    "seq_restarts", "time_jumps", "channel_changes", "rate_changes", "lo_changes", "gain_changes",
+    "window_resets", "samples_discarded", "clipped_blocks",
+)
+
+
+class Reassembler:
+    """Decoded datagrams in arrival order -> analysis blocks of ``block_samples`` per channel.
+
+    * Reordering: a datagram ahead of the next expected sequence number waits in a buffer
+      of at most ``reorder_depth`` datagrams; when the buffer overflows, or a datagram is
+      more than ``reorder_depth`` ahead, the missing ones are declared lost (``gaps``,
+      ``lost_datagrams``).
+    * Duplicates (already delivered or already waiting) are dropped; a datagram whose slot
+      was given up is dropped as ``late``.
+    * A jump of more than ``resync_after`` sequence numbers either way (array reboot)
+      restarts the stream (``seq_restarts``). The u32 sequence wraps modulo 2^32.
+    * Gaps, channel-count / rate / LO / gain changes and time-stamp jumps (more than
+      ``time_tolerance_samples`` sample periods off the running sample clock) reset the
+      analysis window: the partial block is discarded, never smeared across the break.
+    """
+
+    def __init__(self, block_samples: int = 256, reorder_depth: int = 4, resync_after: int = 64,
+                 time_tolerance_samples: float = 0.5, history: int = 256) -> None:
+        if block_samples < 1 or reorder_depth < 0 or resync_after <= reorder_depth or history < resync_after:
+            raise ValueError("need block_samples >= 1, 0 <= reorder_depth < resync_after <= history")
+        self.block_samples = block_samples
+        self.reorder_depth = reorder_depth
+        self.resync_after = resync_after
+        self.time_tolerance_samples = time_tolerance_samples
+        self._history = history
+        self._counters = dict.fromkeys(COUNTER_NAMES, 0)
+        self.reset()
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return dict(self._counters)
+
+    def reset(self) -> None:
+        """Forget the stream (sequence, parameters, window); counters are kept."""
+        self._expected: int | None = None
+        self._pending: dict[int, ArrayDatagram] = {}
+        self._recent: dict[int, None] = {}  # insertion-ordered set of delivered sequence numbers
+        self._params: tuple[int, int, float, int, float] | None = None
+        self._window: npt.NDArray[np.complex64] | None = None
+        self._drop_window()
+
+    def _drop_window(self) -> None:
+        self._fill = 0
+        self._t_ref_ns: int | None = None  # time of the first sample since the last reset
+        self._since_ref = 0  # samples delivered since then
+        self._block_start = 0  # index (since ref) of the window's first sample
+        self._flags_or = 0
+        self._flags_and = 0xFF
+        self._first_seq = 0
+
+    def _reset_window(self) -> None:
+        if self._fill or self._t_ref_ns is not None:
+            self._counters["window_resets"] += 1
+            self._counters["samples_discarded"] += self._fill
+        self._drop_window()
+
+    def _ahead(self, seq: int) -> int:
+        """Signed distance of ``seq`` from the next expected number, in (-2^31, 2^31]."""
+        assert self._expected is not None
+        return (seq - self._expected + (1 << 31)) % SEQ_MODULUS - (1 << 31)
+
+    def feed(self, d: ArrayDatagram) -> list[AnalysisBlock]:
+        """Take one datagram; return the blocks it completes (often none)."""
+        c = self._counters
+        c["datagrams"] += 1
+        out: list[AnalysisBlock] = []
+        if self._expected is None:
+            self._expected = d.seq
+        ahead = self._ahead(d.seq)
+        if d.seq in self._pending or (ahead < 0 and d.seq in self._recent):
+            c["duplicates"] += 1
+            return out
+        if ahead < -self.resync_after or ahead > self.resync_after:
+            self._give_up(out, everything=True)
+            c["seq_restarts"] += 1
+            self._expected = d.seq
+            self._reset_window()
+        elif ahead < 0:
+            c["late"] += 1
+            return out
+        elif ahead == 0 and self._pending:
+            c["reordered"] += 1
+        self._pending[d.seq] = d
+        self._drain(out)
+        return out
+
+    def _drain(self, out: list[AnalysisBlock]) -> None:
+        while self._pending:
+            assert self._expected is not None
+            d = self._pending.pop(self._expected, None)
+            if d is not None:
+                self._remember(d.seq)
+                self._expected = (d.seq + 1) % SEQ_MODULUS
+                self._accept(d, out)
+                continue
+            depth = self.reorder_depth
+            if len(self._pending) <= depth and max(map(self._ahead, self._pending)) <= depth:
+                return
+            self._give_up(out, everything=False)
+
+    def _give_up(self, out: list[AnalysisBlock], everything: bool) -> None:
+        """Declare the datagrams missing before the oldest waiting one lost (all waiting
+        ones in turn when ``everything``), delivering what follows in order."""
+        while self._pending:
+            lost = min(map(self._ahead, self._pending))
+            assert self._expected is not None
+            self._counters["gaps"] += 1
+            self._counters["lost_datagrams"] += lost
+            self._expected = (self._expected + lost) % SEQ_MODULUS
+            self._reset_window()
+            while (d := self._pending.pop(self._expected, None)) is not None:
+                self._remember(d.seq)
+                self._expected = (d.seq + 1) % SEQ_MODULUS
+                self._accept(d, out)
+            if not everything:
+                return
+
+    def _remember(self, seq: int) -> None:
+        self._recent[seq] = None
+        if len(self._recent) > self._history:
+            del self._recent[next(iter(self._recent))]
+
+    def _accept(self, d: ArrayDatagram, out: list[AnalysisBlock]) -> None:
+        c = self._counters
+        c["delivered"] += 1
+        params = (d.channels, d.rate_hz, d.lo_hz, d.gain_cdb, d.full_scale_upa)
+        old = self._params
+        if old is not None and params != old:
+            for i, name in enumerate(("channel_changes", "rate_changes", "lo_changes", "gain_changes")):
+                c[name] += params[i] != old[i] or (i == 3 and params[4] != old[4])
+            self._reset_window()
+        if old is None or params[0] != old[0]:
+            self._window = np.empty((self.block_samples, d.channels), dtype=np.complex64)
+        self._params = params
+        if self._t_ref_ns is not None:
+            expected_ns = self._t_ref_ns + (self._since_ref * 1_000_000_000 + d.rate_hz // 2) // d.rate_hz
+            if abs(d.t_ns - expected_ns) > self.time_tolerance_samples * 1e9 / d.rate_hz:
+                c["time_jumps"] += 1
+                self._reset_window()
+        if self._t_ref_ns is None:
+            self._t_ref_ns = d.t_ns
+        assert self._window is not None
+        src, pos, n = d.iq, 0, d.samples
+        while pos < n:
+            if self._fill == 0:
+                self._block_start = self._since_ref + pos
+                self._first_seq = d.seq
+                self._flags_or, self._flags_and = 0, 0xFF
+            take = min(n - pos, self.block_samples - self._fill)
+            self._window[self._fill:self._fill + take] = src[pos:pos + take]
+            self._flags_or |= d.flags
+            self._flags_and &= d.flags
+            self._fill += take
+            pos += take
+            if self._fill == self.block_samples:
+                out.append(self._emit(d))
+        self._since_ref += n
+
+    def _emit(self, d: ArrayDatagram) -> AnalysisBlock:
+        assert self._window is not None and self._t_ref_ns is not None
+        self._fill = 0
+        t_ns = self._t_ref_ns + (self._block_start * 1_000_000_000 + d.rate_hz // 2) // d.rate_hz
+        clipped = bool(self._flags_or & DataFlags.CLIPPED)
+        self._counters["blocks"] += 1
+        self._counters["clipped_blocks"] += clipped
+        return AnalysisBlock(
+            t_ns=t_ns, rate_hz=d.rate_hz, lo_hz=d.lo_hz, iq=self._window.copy(), first_seq=self._first_seq,
+            gain_cdb=d.gain_cdb, full_scale_upa=d.full_scale_upa, clipped=clipped,
+            pps_locked=bool(self._flags_and & DataFlags.PPS_LOCKED),
+            test_signal=bool(self._flags_or & DataFlags.TEST_SIGNAL),
+        )

@@ -1,0 +1,163 @@
+"""Mission metrics, read from the run log alone (design.md, Tests: pass/fail read from the log).
+
+Windows: ``separation_rad`` and ``broadside_error_rad`` average over the last 20 % of the
+mission, ``source_error_m`` and ``estimate_disagreement_m`` over the last 50 %.
+``separation_rad`` is the smallest angle between any two vehicles' lines of sight from
+the true source (lines, so in [0, pi/2]: det U depends on sin^2 of it, math.md 3.2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vehicle.comms.state_packet import PACKET_BYTES
+from vehicle.log import read_log
+
+
+def compute_metrics(log_path: Path, duration_s: float, standoff_m: float) -> dict[str, Any]:
+    truth_t: dict[int, list[float]] = defaultdict(list)
+    truth_xy: dict[int, list[tuple[float, float, float]]] = defaultdict(list)
+    src_t: list[float] = []
+    src_xy: list[tuple[float, float]] = []
+    est: dict[int, list[tuple[float, float, float]]] = defaultdict(list)
+    speeds: dict[int, list[float]] = defaultdict(list)
+    fusion: dict[int, int] = defaultdict(int)
+    sent = received = 0
+    phases: dict[int, list[tuple[float, str]]] = defaultdict(list)
+    for rec in read_log(log_path):
+        d = rec.data
+        if rec.node == "world":
+            if rec.topic == "vehicle_truth":
+                vid = d["vehicle_id"]
+                truth_t[vid].append(rec.t_s)
+                truth_xy[vid].append((d["north_m"], d["east_m"], d["heading_rad"]))
+            elif rec.topic == "source_truth":
+                src_t.append(rec.t_s)
+                src_xy.append((d["north_m"], d["east_m"]))
+            continue
+        vid = int(rec.node[1:])
+        if rec.topic == "source_estimate":
+            est[vid].append((rec.t_s, d["north_m"], d["east_m"]))
+        elif rec.topic == "command" and d["mode"] == "track":
+            speeds[vid].append(d["speed_mps"])
+        elif rec.topic == "fusion" and d["senders"]:
+            fusion[vid] += 1
+        elif rec.topic == "modem_tx":
+            sent += 1
+        elif rec.topic == "packet_rx" and d["accepted"]:
+            received += 1
+        elif rec.topic == "mission":
+            phases[vid].append((rec.t_s, d["phase"]))
+    ids = sorted(truth_t)
+    st = np.asarray(src_t)
+    sxy = np.asarray(src_xy) if src_xy else np.zeros((0, 2))
+    t_sep = 0.8 * duration_s
+    t_est = 0.5 * duration_s
+
+    # lines of sight from the true source, on the truth time grid
+    los, broadside, min_range = {}, {}, math.inf
+    for vid in ids:
+        t = np.asarray(truth_t[vid])
+        q = np.asarray(truth_xy[vid])
+        sn = np.interp(t, st, sxy[:, 0]) if len(st) else np.zeros_like(t)
+        se = np.interp(t, st, sxy[:, 1]) if len(st) else np.zeros_like(t)
+        dn, de = q[:, 0] - sn, q[:, 1] - se
+        rng = np.hypot(dn, de)
+        if len(rng):
+            min_range = min(min_range, float(rng.min()))
+        los[vid] = (t, np.arctan2(de, dn))
+        # true ambiguous bearing h = |wrap(beta - psi)| - pi/2, beta from vehicle to source
+        beta = np.arctan2(-de, -dn)
+        gamma = np.angle(np.exp(1j * (beta - q[:, 2])))
+        h = np.abs(gamma) - 0.5 * np.pi
+        mask = t >= t_sep
+        broadside[vid] = float(np.mean(np.abs(h[mask]))) if mask.any() else math.nan
+
+    separation = math.nan
+    if len(ids) >= 2:
+        t0 = los[ids[0]][0]
+        mask = t0 >= t_sep
+        smallest = np.full(int(mask.sum()), np.pi)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                ta, pa = los[a]
+                tb, pb = los[b]
+                pbi = np.interp(ta[mask], tb, np.unwrap(pb))
+                dphi = np.abs(np.angle(np.exp(1j * (pa[mask] - pbi))))
+                smallest = np.minimum(smallest, np.minimum(dphi, np.pi - dphi))
+        separation = float(np.mean(smallest)) if len(smallest) else math.nan
+
+    source_error: dict[str, float] = {}
+    est_late: dict[int, np.ndarray] = {}
+    for vid in ids:
+        e = np.asarray(est.get(vid, []))
+        if len(e) == 0 or not len(st):
+            source_error[str(vid)] = math.nan
+            continue
+        e = e[e[:, 0] >= t_est]
+        if len(e) == 0:
+            source_error[str(vid)] = math.nan
+            continue
+        sn = np.interp(e[:, 0], st, sxy[:, 0])
+        se = np.interp(e[:, 0], st, sxy[:, 1])
+        source_error[str(vid)] = float(np.mean(np.hypot(e[:, 1] - sn, e[:, 2] - se)))
+        est_late[vid] = e
+
+    disagreement = math.nan
+    if len(est_late) >= 2:
+        vals = []
+        keys = sorted(est_late)
+        for i, a in enumerate(keys):
+            for b in keys[i + 1:]:
+                ea, eb = est_late[a], est_late[b]
+                bn = np.interp(ea[:, 0], eb[:, 0], eb[:, 1])
+                be = np.interp(ea[:, 0], eb[:, 0], eb[:, 2])
+                vals.append(float(np.mean(np.hypot(ea[:, 1] - bn, ea[:, 2] - be))))
+        disagreement = float(np.mean(vals))
+
+    all_speeds = [v for s in speeds.values() for v in s]
+    first_track = {str(v): next((t for t, p in phases[v] if p == "track"), None) for v in ids}
+    return {
+        "vehicles": ids,
+        "separation_rad": separation,
+        "separation_deg": math.degrees(separation) if math.isfinite(separation) else math.nan,
+        "broadside_error_rad": {str(v): broadside[v] for v in ids},
+        "source_error_m": source_error,
+        "estimate_disagreement_m": disagreement,
+        "speed_range_mps": [min(all_speeds), max(all_speeds)] if all_speeds else [math.nan, math.nan],
+        "min_standoff_m": min_range,
+        "standoff_m": standoff_m,
+        "packets_sent": sent,
+        "packets_received": received,
+        "fusion_events": {str(v): fusion.get(v, 0) for v in ids},
+        "packet_bytes": PACKET_BYTES,
+        "track_start_s": first_track,
+    }
+
+
+def acceptance(m: dict[str, Any], min_separation_rad: float | None = None,
+               target_separation_rad: float | None = math.pi / 2, tol_rad: float = 0.3) -> list[str]:
+    """The core issue's acceptance as a list of failures (empty: pass)."""
+    fails = []
+    sep = m["separation_rad"]
+    if target_separation_rad is not None and not abs(sep - target_separation_rad) <= tol_rad:
+        fails.append(f"separation {sep:.3f} rad not within {target_separation_rad:.3f} +- {tol_rad}")
+    if min_separation_rad is not None and not sep >= min_separation_rad:
+        fails.append(f"separation {sep:.3f} rad below {min_separation_rad:.3f}")
+    for v, b in m["broadside_error_rad"].items():
+        if not b <= math.radians(15.0):
+            fails.append(f"vehicle {v}: broadside error {math.degrees(b):.1f} deg > 15")
+    for v, e in m["source_error_m"].items():
+        if not e <= 10.0:
+            fails.append(f"vehicle {v}: source error {e:.1f} m > 10")
+    lo, hi = m["speed_range_mps"]
+    if not (lo >= 0.8 - 1e-9 and hi <= 1.5 + 1e-9):
+        fails.append(f"commanded speeds [{lo:.2f}, {hi:.2f}] outside [0.8, 1.5] m/s")
+    if not m["min_standoff_m"] >= m["standoff_m"] - 5.0:
+        fails.append(f"closest approach {m['min_standoff_m']:.1f} m inside standoff {m['standoff_m']} - 5 m")
+    return fails

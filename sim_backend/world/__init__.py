@@ -1,0 +1,1 @@
+"""The simulated world: source, vehicles, sensors at topic level, the acoustic channel."""

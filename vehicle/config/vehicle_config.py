@@ -1,0 +1,168 @@
+"""The vehicle config: everything one AUV's flight software needs, validated at start-up.
+
+``cotrack config --example`` prints this schema as a commented YAML file. Scenarios embed
+the same mapping under their ``vehicle:`` key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from vehicle.config.schema import param
+from vehicle.estimation.bearing_model import NoiseModel
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class ArrayConfig:
+    elements: int = param(8, lo=2, hi=64, help="hydrophones in the uniform linear array")
+    snapshots: int = param(16, lo=1, hi=4096, help="snapshots per bearing (K)")
+    spacing_m: float = param(0.074, unit="m", lo=0.001, hi=10.0, help="element spacing d")
+    design_freq_hz: float = param(10000.0, unit="Hz", lo=10.0, hi=200000.0, help="frequency of the tonal tracked")
+    sound_speed_mps: float = param(1480.0, unit="m/s", lo=1300.0, hi=1700.0, help="sound speed at the array")
+    floor_std_rad: float = param(0.5 * DEG, unit="rad", lo=0.0, hi=0.5, help="additive bearing std floor (sigma0)")
+    eps: float = param(0.03, lo=0.0, hi=1.0, help="endfire regularizer of c(h) = 1/(cos^2 h + eps)")
+    snr_ref_db: float = param(-10.0, unit="dB", lo=-60.0, hi=60.0, help="expected SNR per element at r_ref (objective)")
+    r_ref_m: float = param(100.0, unit="m", lo=1.0, hi=100000.0, help="reference range of snr_ref_db")
+    absorption_db_per_m: float = param(0.0, unit="dB/m", lo=0.0, hi=1.0, help="absorption (fresh water: ~0)")
+    max_abs_bearing_rad: float = param(75.0 * DEG, unit="rad", lo=0.1, hi=math.pi / 2,
+                                       help="bearings nearer endfire than this are skipped (math.md 2.2)")
+
+    def kappa_rad2(self) -> float:
+        """kappa = 6/(K M (M^2 - 1) (2 pi d/lambda)^2) (math.md 2.4)."""
+        lam = self.sound_speed_mps / self.design_freq_hz
+        M = self.elements
+        return 6.0 / (self.snapshots * M * (M * M - 1) * (2.0 * math.pi * self.spacing_m / lam) ** 2)
+
+    def noise_model(self) -> NoiseModel:
+        return NoiseModel(
+            sigma0_rad2=self.floor_std_rad**2, kappa_rad2=self.kappa_rad2(), eps=self.eps,
+            snr_ref_db=self.snr_ref_db, r_ref_m=self.r_ref_m, absorption_db_per_m=self.absorption_db_per_m,
+            elements=self.elements, low_snr_correction=True,
+        )
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    variant: str = param("robust", choices=("robust", "newton", "paper_literal", "ekf"),
+                         help="GEKF update (paper eq. 4; math.md 1.4)")
+    noise_source: str = param("measured", choices=("measured", "range_model"),
+                              help="sigma from the measured SNR, or from the range law g(r) (math.md 2.5)")
+    initial_range_m: float = param(150.0, unit="m", lo=1.0, hi=10000.0, help="range guess at the first bearing")
+    initial_range_std_m: float = param(80.0, unit="m", lo=1.0, hi=10000.0, help="its standard deviation")
+    initial_cross_std_m: float = param(10.0, unit="m", lo=0.1, hi=10000.0, help="cross-range std at the first bearing")
+    process_noise_m2_per_s: float = param(0.02, unit="m2/s", lo=0.0, hi=100.0,
+                                          help="random-walk drift of the source per axis")
+    resolve_llr: float = param(6.9, lo=0.5, hi=100.0,
+                               help="log-likelihood ratio that resolves the port/starboard ambiguity")
+    min_updates_to_resolve: int = param(5, lo=1, hi=1000, help="bearings before the ambiguity may be resolved")
+    fusion_gate_sigma: float = param(3.0, lo=0.5, hi=100.0, help="teammate estimates farther than this are dropped")
+    gate_reset_count: int = param(10, lo=1, hi=10000,
+                                  help="after this many gated bearings in a row the covariance is inflated")
+    adopt_nll_margin: float = param(10.0, lo=0.0, hi=1e6,
+                                    help="a gated-out teammate estimate that explains the own recent bearings "
+                                         "better by this much negative log-likelihood replaces the own")
+    bearing_memory: int = param(30, lo=1, hi=10000, help="recent bearings kept for that test")
+    min_range_m: float = param(3.0, unit="m", lo=0.0, hi=1000.0, help="estimates nearer the array are rejected")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    period_s: float = param(1.0, unit="s", lo=0.05, hi=60.0, help="control period T")
+    variance_info: str = param("radial", choices=("full", "radial", "none"),
+                               help="which variance information enters U in J (math.md 3.3)")
+    prior_std_m: float = param(30.0, unit="m", lo=0.1, hi=1e5, help="fixed prior on the source in J")
+    standoff_m: float = param(50.0, unit="m", lo=0.0, hi=10000.0, help="standoff radius around the source")
+    standoff_weight: float = param(20.0, lo=0.0, hi=1e6, help="weight of the standoff term")
+    standoff_margin_m: float = param(6.0, unit="m", lo=0.0, hi=1000.0,
+                                     help="the standoff term starts this far outside standoff_m")
+    standoff_uncertainty_sigmas: float = param(2.0, lo=0.0, hi=10.0,
+                                               help="the standoff grows by this many std of the source estimate")
+    standoff_uncertainty_max_m: float = param(25.0, unit="m", lo=0.0, hi=1000.0, help="... by at most this much")
+    min_heading_curvature: float = param(0.3, lo=1e-6, hi=1e6,
+                                         help="kappa_0: floor of the heading curvature in the turn law")
+    speed_min_mps: float = param(0.8, unit="m/s", lo=0.0, hi=5.0, help="v_min")
+    speed_max_mps: float = param(1.5, unit="m/s", lo=0.1, hi=5.0, help="v_max")
+    speed_nominal_mps: float = param(1.15, unit="m/s", lo=0.0, hi=5.0, help="speed when the gradient is zero")
+    yaw_rate_max_rad_s: float = param(6.0 * DEG, unit="rad/s", lo=0.001, hi=2.0, help="turn-rate limit")
+    speed_gain: float = param(8.0, lo=0.0, hi=1e4, help="Gamma for speed: m/s per unit of d(cost)/d(along-track m)")
+    heading_time_constant_s: float = param(4.0, unit="s", lo=0.5, hi=600.0,
+                                           help="tau_psi: time to close the heading step -G/curvature")
+    max_heading_step_rad: float = param(1.5, unit="rad", lo=0.01, hi=math.pi, help="largest heading step per period")
+    lookahead_s: float = param(6.0, unit="s", lo=0.0, hi=600.0, help="one-step lookahead of the heading gradient")
+
+    def validate(self) -> tuple[str, str, Any] | None:
+        if self.speed_min_mps > self.speed_max_mps:
+            return ("speed_min_mps", f"at most speed_max_mps = {self.speed_max_mps}", self.speed_min_mps)
+        return None
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    gain: float = param(1.0, lo=0.01, hi=1.0, help="correction gain T Gamma_o in (0, 1]; 1 resets the copy")
+    history_s: float = param(600.0, unit="s", lo=1.0, hi=86400.0, help="controls kept to propagate late packets")
+
+
+@dataclass(frozen=True)
+class CommsConfig:
+    interval_s: float = param(20.0, unit="s", lo=1.0, hi=3600.0, help="each vehicle sends once per interval (TDMA)")
+    max_packet_age_s: float = param(120.0, unit="s", lo=1.0, hi=3600.0, help="older packets are ignored")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    transit_heading_rad: float = param(0.0, unit="rad", lo=-2 * math.pi, hi=2 * math.pi,
+                                       help="straight-line heading until the first usable bearing")
+    transit_speed_mps: float = param(1.2, unit="m/s", lo=0.0, hi=5.0, help="transit speed")
+    max_duration_s: float = param(1800.0, unit="s", lo=1.0, hi=86400.0, help="the mission ends after this")
+    region_center_n_m: float = param(0.0, unit="m", help="operating region: circle centre, north")
+    region_center_e_m: float = param(0.0, unit="m", help="operating region: circle centre, east")
+    region_radius_m: float = param(2000.0, unit="m", lo=1.0, hi=1e6, help="operating region radius")
+    operating_depth_m: float = param(2.0, unit="m", lo=0.0, hi=500.0, help="depth while tracking")
+    surface_every_s: float = param(0.0, unit="s", lo=0.0, hi=86400.0, help="surface for a GPS fix this often (0: never)")
+    surface_for_s: float = param(30.0, unit="s", lo=1.0, hi=3600.0, help="time at the surface per fix")
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    period_s: float = param(0.5, unit="s", lo=0.01, hi=10.0, help="dead-reckoning period")
+    gps_blend: float = param(0.3, lo=0.0, hi=1.0, help="weight of a GPS fix in a continuous surface run")
+    current_gain: float = param(0.5, lo=0.0, hi=1.0, help="how much of the drift seen at a fix goes to the current")
+    current_baseline_s: float = param(60.0, unit="s", lo=1.0, hi=86400.0, help="shortest dive that updates the current")
+    max_current_mps: float = param(0.5, unit="m/s", lo=0.0, hi=5.0, help="bound on the current estimate")
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    speed_tau_s: float = param(3.0, unit="s", lo=0.01, hi=600.0, help="speed response time constant")
+    yaw_tau_s: float = param(1.5, unit="s", lo=0.01, hi=600.0, help="yaw-rate response time constant")
+    substep_s: float = param(0.2, unit="s", lo=0.001, hi=10.0, help="integration substep of the model")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """One AUV. ``id`` is its modem address; ``team`` lists every vehicle's id (own included)."""
+
+    id: int = param(1, lo=1, hi=31, help="this vehicle's id (modem address)")
+    team: list[int] = param([1, 2], help="ids of every vehicle in the team, own included")
+    datum_lat_deg: float = param(37.0622, unit="deg", lo=-90.0, hi=90.0, help="local NED datum latitude")
+    datum_lon_deg: float = param(-80.6190, unit="deg", lo=-180.0, hi=180.0, help="local NED datum longitude")
+    array: ArrayConfig = field(default_factory=ArrayConfig, metadata={"help": "towed array"})
+    tracker: TrackerConfig = field(default_factory=TrackerConfig, metadata={"help": "source tracker (GEKF)"})
+    control: ControlConfig = field(default_factory=ControlConfig, metadata={"help": "gradient control on J"})
+    observer: ObserverConfig = field(default_factory=ObserverConfig, metadata={"help": "team observer (eq. 6)"})
+    comms: CommsConfig = field(default_factory=CommsConfig, metadata={"help": "state packets"})
+    mission: MissionConfig = field(default_factory=MissionConfig, metadata={"help": "mission"})
+    navigation: NavigationConfig = field(default_factory=NavigationConfig, metadata={"help": "navigation"})
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig,
+                                     metadata={"help": "motion model (observer copies)"})
+
+    def validate(self) -> tuple[str, str, Any] | None:
+        if self.id not in self.team:
+            return ("team", f"a list that contains this vehicle's id {self.id}", self.team)
+        if len(set(self.team)) != len(self.team):
+            return ("team", "distinct ids", self.team)
+        return None

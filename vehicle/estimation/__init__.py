@@ -1,0 +1,1 @@
+"""Source estimation: the bearing model, the generalized EKF and the mirror-hypothesis tracker."""

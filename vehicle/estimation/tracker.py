@@ -1,0 +1,246 @@
+"""Source tracker: the GEKF (paper eq. 4) on two mirror hypotheses until the side is known,
+and fusion of teammates' estimates by averaging (paper eq. 5).
+
+A straight ULA cannot tell port from starboard (math.md 2.2). At the first usable bearing
+the tracker starts one hypothesis on each side, at the configured range guess; both are
+updated with every bearing and their predictive log-likelihoods accumulate. The side is
+resolved when the log-likelihood ratio passes ``resolve_llr`` (the vehicle's own turns
+separate the mirror images), or when a teammate's resolved estimate is consistent with
+one hypothesis only. Until then the more likely hypothesis is reported.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from vehicle.config.vehicle_config import TrackerConfig
+from vehicle.estimation import smallmat as sm
+from vehicle.estimation.bearing_model import NoiseModel
+from vehicle.estimation.gekf import GekfSettings, UpdateResult, negative_log_likelihood, update
+from vehicle.estimation.source_model import RandomWalkSource
+
+
+@dataclass
+class Hypothesis:
+    side: int  # +1: starboard of the array at the first bearing, -1: port
+    x: list[float]
+    P: list[list[float]]
+    log_likelihood: float = 0.0
+    updates: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class TeammateEstimate:
+    sender: int
+    x: list[float]
+    P: list[list[float]]
+    side_resolved: bool
+
+
+@dataclass(frozen=True, slots=True)
+class FusionOutcome:
+    senders: tuple[int, ...]
+    rejected: tuple[int, ...]
+    shift_m: float
+    resolved_by: int | None
+    adopted_from: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StoredBearing:
+    z: float
+    g: float
+    q_n: float
+    q_e: float
+    psi: float
+
+
+@dataclass
+class MirrorTracker:
+    cfg: TrackerConfig
+    noise: NoiseModel
+    max_abs_h_rad: float
+    source: RandomWalkSource = field(default_factory=RandomWalkSource)
+    hypotheses: list[Hypothesis] = field(default_factory=list)
+    t_s: float | None = None
+    resolved_side: int = 0
+    resolved_how: str = ""
+    rejected: int = 0
+    updates: int = 0
+    gated_in_a_row: int = 0
+    covariance_resets: int = 0
+    adoptions: int = 0
+    memory: deque[StoredBearing] = field(default_factory=deque)
+
+    def __post_init__(self) -> None:
+        self.settings = GekfSettings(variant=self.cfg.variant, noise_source=self.cfg.noise_source)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ state
+    @property
+    def started(self) -> bool:
+        return bool(self.hypotheses)
+
+    def best(self) -> Hypothesis | None:
+        if not self.hypotheses:
+            return None
+        return max(self.hypotheses, key=lambda hyp: hyp.log_likelihood)
+
+    def llr(self) -> float:
+        if len(self.hypotheses) < 2:
+            return math.inf
+        a, b = self.hypotheses
+        return abs(a.log_likelihood - b.log_likelihood)
+
+    # ------------------------------------------------------------------ filter
+    def predict(self, t_s: float) -> None:
+        if self.t_s is not None and t_s > self.t_s:
+            dt = t_s - self.t_s
+            for hyp in self.hypotheses:
+                hyp.x, hyp.P = self.source.predict(hyp.x, hyp.P, dt)
+        self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
+
+    def start(self, t_s: float, h: float, q_n: float, q_e: float, psi: float) -> None:
+        """Two mirror hypotheses from the first usable bearing (math.md 2.2)."""
+        r0 = self.cfg.initial_range_m
+        sr, sc = self.cfg.initial_range_std_m, self.cfg.initial_cross_std_m
+        self.hypotheses = []
+        for side in (1, -1):
+            beta = psi + side * (h + 0.5 * math.pi)
+            ln, le = math.cos(beta), math.sin(beta)
+            x = [q_n + r0 * ln, q_e + r0 * le]
+            # covariance: sr along the line of sight, sc across it
+            P = [[sr * sr * ln * ln + sc * sc * le * le, (sr * sr - sc * sc) * ln * le],
+                 [(sr * sr - sc * sc) * ln * le, sr * sr * le * le + sc * sc * ln * ln]]
+            self.hypotheses.append(Hypothesis(side, x, P))
+        self.t_s = t_s
+
+    def update(self, t_s: float, z: float, g_measured: float, q_n: float, q_e: float, psi: float) -> str:
+        """One bearing. Returns "ok" or the reason it was rejected."""
+        self.predict(t_s)
+        accepted = 0
+        reason = "ok"
+        for hyp in self.hypotheses:
+            res: UpdateResult = update(hyp.x, hyp.P, z, q_n, q_e, psi, self.noise, self.settings, g_measured)
+            if res.log_likelihood != 0.0 or res.accepted:
+                hyp.log_likelihood += res.log_likelihood
+            if res.accepted and math.hypot(res.x[0] - q_n, res.x[1] - q_e) < self.cfg.min_range_m:
+                res = UpdateResult(hyp.x, hyp.P, False, "too_close", 0.0, 0.0, 0.0, 0.0, "none")
+            if res.accepted:
+                hyp.x, hyp.P = res.x, res.P
+                hyp.updates += 1
+                accepted += 1
+            elif reason == "ok":
+                reason = res.reason
+        self.memory.append(StoredBearing(z, g_measured, q_n, q_e, psi))
+        while len(self.memory) > self.cfg.bearing_memory:
+            self.memory.popleft()
+        if accepted:
+            self.updates += 1
+            self.gated_in_a_row = 0
+            reason = "ok"
+        else:
+            self.rejected += 1
+            if reason == "gate":
+                self.gated_in_a_row += 1
+                if self.gated_in_a_row >= self.cfg.gate_reset_count:
+                    self._inflate(q_n, q_e)
+        return reason
+
+    def _inflate(self, q_n: float, q_e: float) -> None:
+        """Track maintenance: a run of gated bearings means the estimate is confidently
+        wrong; widen its covariance so that bearings are taken again."""
+        for hyp in self.hypotheses:
+            r = math.hypot(hyp.x[0] - q_n, hyp.x[1] - q_e)
+            add = max(self.cfg.initial_cross_std_m, 0.25 * r) ** 2
+            hyp.P = [[hyp.P[0][0] + add, hyp.P[0][1]], [hyp.P[1][0], hyp.P[1][1] + add]]
+        self.gated_in_a_row = 0
+        self.covariance_resets += 1
+
+    def memory_nll(self, x: list[float]) -> float:
+        """Negative log-likelihood of the recent own bearings at source position x."""
+        return sum(negative_log_likelihood(x, b.z, b.q_n, b.q_e, b.psi, self.noise, b.g) for b in self.memory)
+
+    def try_resolve_by_turns(self) -> bool:
+        if len(self.hypotheses) < 2:
+            return False
+        if min(h.updates for h in self.hypotheses) < self.cfg.min_updates_to_resolve:
+            return False
+        if self.llr() < self.cfg.resolve_llr:
+            return False
+        self._keep(self.best(), "own_turns")  # type: ignore[arg-type]
+        return True
+
+    def _keep(self, hyp: Hypothesis, how: str) -> None:
+        self.hypotheses = [hyp]
+        self.resolved_side = hyp.side
+        self.resolved_how = how
+
+    # ------------------------------------------------------------------ fusion (eq. 5)
+    def _distance(self, hyp: Hypothesis, est: TeammateEstimate) -> float:
+        """Mahalanobis distance between an own hypothesis and a teammate's estimate."""
+        d = [est.x[0] - hyp.x[0], est.x[1] - hyp.x[1]]
+        S = [[hyp.P[0][0] + est.P[0][0], hyp.P[0][1] + est.P[0][1]],
+             [hyp.P[1][0] + est.P[1][0], hyp.P[1][1] + est.P[1][1]]]
+        L = sm.cholesky(sm.repair_spd(S))
+        if L is None:
+            return math.inf
+        y = sm.chol_solve(L, d)
+        return math.sqrt(max(0.0, d[0] * y[0] + d[1] * y[1]))
+
+    def fuse(self, estimates: list[TeammateEstimate]) -> FusionOutcome:
+        """Average the own estimate with every gated teammate estimate (paper eq. 5).
+        A resolved teammate estimate consistent with one mirror hypothesis only resolves
+        the side first; then the gate drops mirror-side and outlying estimates."""
+        resolved_by: int | None = None
+        if len(self.hypotheses) == 2:
+            for est in estimates:
+                if not est.side_resolved:
+                    continue
+                d = [self._distance(h, est) for h in self.hypotheses]
+                gate = self.cfg.fusion_gate_sigma
+                i_best = 0 if d[0] <= d[1] else 1
+                if d[i_best] <= gate < d[1 - i_best]:
+                    self._keep(self.hypotheses[i_best], "teammate")
+                    resolved_by = est.sender
+                    break
+        own = self.best()
+        if own is None or not estimates:
+            return FusionOutcome((), tuple(e.sender for e in estimates), 0.0, resolved_by)
+        used, dropped = [], []
+        for est in estimates:
+            if len(self.hypotheses) == 2 or self._distance(own, est) > self.cfg.fusion_gate_sigma:
+                dropped.append(est.sender)  # unresolved own side: averaging could mix mirror images
+            else:
+                used.append(est)
+        if not used:
+            adopted = self._maybe_adopt([e for e in estimates if e.side_resolved])
+            return FusionOutcome((), tuple(dropped), 0.0, resolved_by, adopted)
+        k = 1.0 / (1 + len(used))
+        new = [k * (own.x[i] + sum(e.x[i] for e in used)) for i in range(len(own.x))]
+        shift = math.hypot(new[0] - own.x[0], new[1] - own.x[1])
+        own.x = new
+        return FusionOutcome(tuple(e.sender for e in used), tuple(dropped), shift, resolved_by)
+
+    def _maybe_adopt(self, candidates: list[TeammateEstimate]) -> int:
+        """Re-acquisition: a teammate's estimate that the gate dropped replaces the own one
+        if it explains this vehicle's own recent bearings much better (by
+        ``adopt_nll_margin``). Returns the teammate's id, or 0."""
+        own = self.best()
+        if own is None or not candidates or len(self.memory) < self.cfg.bearing_memory // 2:
+            return 0
+        own_nll = self.memory_nll(own.x)
+        best_id, best_nll, best_est = 0, own_nll - self.cfg.adopt_nll_margin, None
+        for est in candidates:
+            nll = self.memory_nll(est.x)
+            if nll < best_nll:
+                best_id, best_nll, best_est = est.sender, nll, est
+        if best_est is None:
+            return 0
+        own.x = list(best_est.x) + own.x[2:]
+        own.P = [[2.0 * best_est.P[0][0], 2.0 * best_est.P[0][1]], [2.0 * best_est.P[1][0], 2.0 * best_est.P[1][1]]]
+        if len(self.hypotheses) == 2:
+            self._keep(own, "teammate")
+        self.adoptions += 1
+        return best_id
