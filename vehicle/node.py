@@ -84,6 +84,9 @@ class VehicleNode:
             self.tracker.start(b.t_s, b.h_rad, q_n, q_e, b.array_heading_rad)
             return
         reason = self.tracker.update(b.t_s, b.h_rad, g, q_n, q_e, b.array_heading_rad)
+        if reason == "restart":
+            self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(b.t_s, 0, "restart", 0.0))
+            return
         if reason != "ok":
             return self._reject(b.t_s, reason, b.h_rad)
         llr = self.tracker.llr()

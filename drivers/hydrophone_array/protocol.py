@@ -55,10 +55,11 @@ class SampleFormat(IntEnum):
     FLOAT32 = 2
 
 
-_COMPONENT_BYTES = {SampleFormat.INT16: 2, SampleFormat.FLOAT32: 4}
-_WIRE_DTYPE: dict[SampleFormat, np.dtype[np.int16] | np.dtype[np.float32]] = {
-    SampleFormat.INT16: np.dtype(">i2"), SampleFormat.FLOAT32: np.dtype(">f4"),
+_COMPONENT_BYTES = {int(SampleFormat.INT16): 2, int(SampleFormat.FLOAT32): 4}
+_WIRE_DTYPE: dict[int, np.dtype[np.int16] | np.dtype[np.float32]] = {
+    int(SampleFormat.INT16): np.dtype(">i2"), int(SampleFormat.FLOAT32): np.dtype(">f4"),
 }
+_INT16_SCALE = np.float32(1.0 / INT16_FULL_SCALE)
 
 
 def hex_excerpt(raw: bytes | bytearray | memoryview, limit: int = HEX_LIMIT_BYTES) -> str:
@@ -173,15 +174,15 @@ class ArrayDatagram:
 
     @property
     def clipped(self) -> bool:
-        return bool(self.flags & DataFlags.CLIPPED)
+        return bool(self.flags & 1)
 
     @property
     def pps_locked(self) -> bool:
-        return bool(self.flags & DataFlags.PPS_LOCKED)
+        return bool(self.flags & 2)
 
     @property
     def test_signal(self) -> bool:
-        return bool(self.flags & DataFlags.TEST_SIGNAL)
+        return bool(self.flags & 4)
 
     @property
     def gain_db(self) -> float:
@@ -262,8 +263,7 @@ def decode_datagram(data: bytes | bytearray | memoryview) -> ArrayDatagram:
         raise BadChannelsError("channel count 0", data)
     if samples == 0:
         raise EmptyError("0 samples per channel", data)
-    sample_format = SampleFormat(fmt)
-    expected = MIN_DATAGRAM_BYTES + 2 * samples * channels * _COMPONENT_BYTES[sample_format]
+    expected = MIN_DATAGRAM_BYTES + 2 * samples * channels * _COMPONENT_BYTES[fmt]
     if n != expected:
         raise LengthMismatchError(
             f"{n} bytes, header (S={samples}, C={channels}, format {fmt}) says {expected}", data)
@@ -278,11 +278,12 @@ def decode_datagram(data: bytes | bytearray | memoryview) -> ArrayDatagram:
     if not (math.isfinite(fs) and fs > 0.0):
         raise BadFieldError(f"full-scale pressure {fs} uPa", data)
     count = 2 * samples * channels
-    wire = np.frombuffer(data, dtype=_WIRE_DTYPE[sample_format], count=count, offset=HEADER.size)
-    comp = wire.astype(np.float32)
-    if sample_format is SampleFormat.INT16:
-        comp *= np.float32(1.0 / INT16_FULL_SCALE)
-    elif not np.isfinite(comp).all():
+    wire = np.frombuffer(data, dtype=_WIRE_DTYPE[fmt], count=count, offset=HEADER.size)
+    if fmt == SampleFormat.INT16:
+        comp = np.multiply(wire, _INT16_SCALE, dtype=np.float32)  # one pass: byte swap, convert, scale
+    else:
+        comp = wire.astype(np.float32)
+    if fmt == SampleFormat.FLOAT32 and not np.isfinite(comp).all():
         bad = int(np.flatnonzero(~np.isfinite(comp))[0])
         raise NonFiniteError(f"non-finite float at component {bad} (sample {bad // (2 * channels)})", data)
     return ArrayDatagram(

@@ -15,6 +15,9 @@ import numpy.typing as npt
 from drivers.hydrophone_array.protocol import ArrayDatagram, DataFlags
 
 SEQ_MODULUS = 1 << 32
+_CLIPPED = int(DataFlags.CLIPPED)  # plain ints: IntFlag arithmetic is slow on the hot path
+_PPS_LOCKED = int(DataFlags.PPS_LOCKED)
+_TEST_SIGNAL = int(DataFlags.TEST_SIGNAL)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -22,7 +25,7 @@ class AnalysisBlock:
     """``N`` consecutive samples per channel from gap-free, parameter-constant datagrams.
     ``iq``: (N, C) complex64, fraction of full scale; ``t_ns``: array time of sample 0;
     the flags are OR (``clipped``, ``test_signal``) or AND (``pps_locked``) over the
-    contributing datagrams."""
+    contributing datagrams. ``iq`` may share memory with a datagram's array: read-only."""
 
     t_ns: int
     rate_hz: int
@@ -175,46 +178,54 @@ class Reassembler:
         params = (d.channels, d.rate_hz, d.lo_hz, d.gain_cdb, d.full_scale_upa)
         old = self._params
         if old is not None and params != old:
-            for i, name in enumerate(("channel_changes", "rate_changes", "lo_changes", "gain_changes")):
-                c[name] += params[i] != old[i] or (i == 3 and params[4] != old[4])
+            c["channel_changes"] += params[0] != old[0]
+            c["rate_changes"] += params[1] != old[1]
+            c["lo_changes"] += params[2] != old[2]
+            c["gain_changes"] += params[3:] != old[3:]  # analog gain or full-scale pressure
             self._reset_window()
         if old is None or params[0] != old[0]:
             self._window = np.empty((self.block_samples, d.channels), dtype=np.complex64)
         self._params = params
+        rate = d.rate_hz
         if self._t_ref_ns is not None:
-            expected_ns = self._t_ref_ns + (self._since_ref * 1_000_000_000 + d.rate_hz // 2) // d.rate_hz
-            if abs(d.t_ns - expected_ns) > self.time_tolerance_samples * 1e9 / d.rate_hz:
+            expected_ns = self._t_ref_ns + (self._since_ref * 1_000_000_000 + rate // 2) // rate
+            if abs(d.t_ns - expected_ns) > self.time_tolerance_samples * 1e9 / rate:
                 c["time_jumps"] += 1
                 self._reset_window()
         if self._t_ref_ns is None:
             self._t_ref_ns = d.t_ns
-        assert self._window is not None
-        src, pos, n = d.iq, 0, d.samples
+        window = self._window
+        assert window is not None
+        src, pos, n, size, flags = d.iq, 0, d.samples, self.block_samples, int(d.flags)
         while pos < n:
             if self._fill == 0:
                 self._block_start = self._since_ref + pos
                 self._first_seq = d.seq
+                if n - pos >= size:  # a whole block inside this datagram: no copy
+                    out.append(self._emit(d, src[pos:pos + size], flags, flags))
+                    pos += size
+                    continue
                 self._flags_or, self._flags_and = 0, 0xFF
-            take = min(n - pos, self.block_samples - self._fill)
-            self._window[self._fill:self._fill + take] = src[pos:pos + take]
-            self._flags_or |= d.flags
-            self._flags_and &= d.flags
+            take = min(n - pos, size - self._fill)
+            window[self._fill:self._fill + take] = src[pos:pos + take]
+            self._flags_or |= flags
+            self._flags_and &= flags
             self._fill += take
             pos += take
-            if self._fill == self.block_samples:
-                out.append(self._emit(d))
+            if self._fill == size:
+                self._fill = 0
+                out.append(self._emit(d, window.copy(), self._flags_or, self._flags_and))
         self._since_ref += n
 
-    def _emit(self, d: ArrayDatagram) -> AnalysisBlock:
-        assert self._window is not None and self._t_ref_ns is not None
-        self._fill = 0
+    def _emit(self, d: ArrayDatagram, iq: npt.NDArray[np.complex64], flags_or: int,
+              flags_and: int) -> AnalysisBlock:
+        assert self._t_ref_ns is not None
         t_ns = self._t_ref_ns + (self._block_start * 1_000_000_000 + d.rate_hz // 2) // d.rate_hz
-        clipped = bool(self._flags_or & DataFlags.CLIPPED)
+        clipped = bool(flags_or & _CLIPPED)
         self._counters["blocks"] += 1
         self._counters["clipped_blocks"] += clipped
         return AnalysisBlock(
-            t_ns=t_ns, rate_hz=d.rate_hz, lo_hz=d.lo_hz, iq=self._window.copy(), first_seq=self._first_seq,
+            t_ns=t_ns, rate_hz=d.rate_hz, lo_hz=d.lo_hz, iq=iq, first_seq=self._first_seq,
             gain_cdb=d.gain_cdb, full_scale_upa=d.full_scale_upa, clipped=clipped,
-            pps_locked=bool(self._flags_and & DataFlags.PPS_LOCKED),
-            test_signal=bool(self._flags_or & DataFlags.TEST_SIGNAL),
+            pps_locked=bool(flags_and & _PPS_LOCKED), test_signal=bool(flags_or & _TEST_SIGNAL),
         )

@@ -1,30 +1,39 @@
-"""Text-level framing and field formats of the WHOI Micro-Modem serial sentences (pure).
+"""Framing of the WHOI Micro-Modem serial sentences, and their field formats. Pure: no I/O, no clock.
 
 Reference: ``shared/reference/micromodem.md`` §1 "Sentence framing".
 
-* Shape ``$`` + ID + ``,``-separated fields + ``*`` + 2 hex digits + CR LF **[2]**. Fields are
+* Shape ``$`` + ID + ``,``-separated fields + ``*`` + 2 hex digits + CR LF **[2]**; fields are
   trimmed of surrounding whitespace on input **[2]**.
-* Checksum: XOR of every byte strictly between ``$`` and ``*``. Written UPPERCASE, accepted in
-  either case on input; a line without ``*CS`` is accepted but flagged **[S]**.
+* Checksum: XOR of every byte strictly between ``$`` and ``*``, written UPPERCASE, accepted in
+  either case; a line without ``*CS`` is accepted but flagged **[S]**.
+* Modem -> host lines end in CR LF, but goby splits on CR and acomms on LF, so the splitter
+  takes CR, LF or CR LF **[S]**.
 
-:func:`split_sentence` raises a :class:`ProtocolError` subclass carrying the raw line, so a
-driver can count, log and skip it (design.md, "Config and errors"). The field codecs at the end
-read and write the typed fields (integers, numbers, hex payloads, modem time stamps). The
-streaming side (bytes -> lines) is :class:`drivers.micromodem.protocol.LineSplitter`.
+Bad bytes never raise out of :class:`LineSplitter`: they become :class:`LineError` events with
+the raw bytes. :func:`split_sentence` raises a :class:`ProtocolError` subclass carrying the raw
+line, so a driver can count, log and skip it (design.md, "Config and errors"). The field codecs
+at the end read and write typed fields (integers, numbers, hex payloads, modem time stamps).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import enum
 import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from decimal import Decimal
 from functools import reduce
-from typing import Any, Generic, TypeVar
+from typing import Generic, TypeVar
 
+MAX_LINE_BYTES = 300
+"""Default cap on a line, from ``$`` to the terminator. It fits a rate 0-2 frame (64 bytes =
+128 hex digits); a rate 3-5 frame is 256 bytes (512 hex digits), so a driver using those rates
+must raise the cap to about 560 (§4 **[2]**)."""
+
+_LINE_SPECIAL_RE = re.compile(rb"[$\r\n]")
 _ID_RE = re.compile(r"[A-Z]{2}[A-Z0-9]{2,8}")
 _CHECKSUM_RE = re.compile(rb"[0-9A-Fa-f]{2}")
 _NOT_PRINTABLE_RE = re.compile(rb"[^\x20-\x7e]")
@@ -138,6 +147,119 @@ def split_sentence(line: str | bytes, *, require_checksum: bool = False) -> RawS
     return RawSentence(parts[0], tuple(p.strip() for p in parts[1:]), star >= 0)
 
 
+# --------------------------------------------------------------------------- line splitter
+
+
+class LineErrorKind(enum.Enum):
+    """What was wrong with a run of bytes the splitter threw away."""
+
+    GARBAGE = "garbage"
+    """Bytes outside any sentence: before a ``$``, or a whole line with no ``$``."""
+    OVERLONG = "overlong"
+    """A sentence longer than the cap; ``raw`` holds only its first ``max_line_bytes`` bytes."""
+    NON_ASCII = "non_ascii"
+    """A sentence holding a byte outside printable ASCII (0x20-0x7E)."""
+    TRUNCATED = "truncated"
+    """A sentence cut short by the next ``$`` (a lost terminator) or by :meth:`LineSplitter.flush`."""
+
+
+@dataclass(frozen=True)
+class Line:
+    """One complete line, from ``$`` up to (not including) its CR/LF terminator."""
+
+    raw: bytes
+
+
+@dataclass(frozen=True)
+class LineError:
+    """Bytes the splitter discarded: ``length`` bytes in all, of which ``raw`` holds the first
+    ``max_line_bytes`` (all of them, except for an ``OVERLONG`` line)."""
+
+    kind: LineErrorKind
+    raw: bytes
+    length: int
+
+
+SplitterEvent = Line | LineError
+
+
+class LineSplitter:
+    """Turns a raw byte stream, in any chunking, into :class:`Line` and :class:`LineError` events.
+
+    * A line starts at ``$`` and ends at CR, LF or CR LF (§1 **[S]**); empty lines are ignored.
+    * Bytes outside a sentence are ``GARBAGE``, reported in runs of at most ``max_line_bytes``.
+    * A ``$`` before the terminator ends the sentence in progress as ``TRUNCATED`` and starts a
+      new one, so a lost CR LF costs one sentence, not two.
+    * A line longer than ``max_line_bytes`` is ``OVERLONG``; memory stays bounded.
+    * A line holding bytes outside printable ASCII is ``NON_ASCII``.
+
+    The events depend only on the byte sequence, never on how it was chunked.
+    """
+
+    def __init__(self, max_line_bytes: int = MAX_LINE_BYTES) -> None:
+        if max_line_bytes < 1:
+            raise ValueError("max_line_bytes must be at least 1")
+        self.max_line_bytes = max_line_bytes
+        self._line = bytearray()  # the sentence in progress (starts with b"$"), capped
+        self._line_length = 0  # its full length so far
+        self._garbage = bytearray()
+
+    def feed(self, data: bytes) -> list[SplitterEvent]:
+        """Consume ``data``; return the events it completes, in stream order."""
+        out: list[SplitterEvent] = []
+        pos = 0
+        while pos < len(data):
+            match = _LINE_SPECIAL_RE.search(data, pos)
+            end = len(data) if match is None else match.start()
+            self._append(data[pos:end], out)
+            if match is None:
+                break
+            self._end_line(out, terminated=data[end] != ord("$"))
+            self._flush_garbage(out)
+            if data[end] == ord("$"):
+                self._line, self._line_length = bytearray(b"$"), 1
+            pos = end + 1
+        return out
+
+    def flush(self) -> list[SplitterEvent]:
+        """Report what is pending (a partial line as ``TRUNCATED``, garbage) and reset; call it
+        when the stream closes or reconnects."""
+        out: list[SplitterEvent] = []
+        self._end_line(out, terminated=False)
+        self._flush_garbage(out)
+        return out
+
+    def _append(self, chunk: bytes, out: list[SplitterEvent]) -> None:
+        if self._line:
+            self._line_length += len(chunk)
+            self._line += chunk[: max(0, self.max_line_bytes - len(self._line))]
+            return
+        self._garbage += chunk
+        while len(self._garbage) >= self.max_line_bytes:
+            run = bytes(self._garbage[: self.max_line_bytes])
+            del self._garbage[: self.max_line_bytes]
+            out.append(LineError(LineErrorKind.GARBAGE, run, len(run)))
+
+    def _end_line(self, out: list[SplitterEvent], *, terminated: bool) -> None:
+        if not self._line:
+            return
+        raw = bytes(self._line)
+        if self._line_length > self.max_line_bytes:
+            out.append(LineError(LineErrorKind.OVERLONG, raw, self._line_length))
+        elif not terminated:
+            out.append(LineError(LineErrorKind.TRUNCATED, raw, len(raw)))
+        elif _NOT_PRINTABLE_RE.search(raw):
+            out.append(LineError(LineErrorKind.NON_ASCII, raw, len(raw)))
+        else:
+            out.append(Line(raw))
+        self._line, self._line_length = bytearray(), 0
+
+    def _flush_garbage(self, out: list[SplitterEvent]) -> None:
+        if self._garbage:
+            out.append(LineError(LineErrorKind.GARBAGE, bytes(self._garbage), len(self._garbage)))
+            self._garbage = bytearray()
+
+
 # --------------------------------------------------------------------------- field codecs
 
 T = TypeVar("T")
@@ -178,9 +300,12 @@ def _codec(
     compiled = re.compile(pattern)
 
     def decode(text: str) -> T:
-        if not compiled.fullmatch(text):
-            raise FieldValueError(f"expected {what}, found {text!r}")
-        return read(text)
+        try:
+            if compiled.fullmatch(text):
+                return read(text)
+        except (ValueError, OverflowError):  # e.g. int() of more than 4300 digits
+            pass
+        raise FieldValueError(f"expected {what}, found {text!r}")
 
     return FieldCodec(kind, decode, write)
 
@@ -191,11 +316,19 @@ def _write_uint(value: int) -> str:
     return str(value)
 
 
+def _read_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
+
+
 def _write_float(value: float) -> str:
-    """Shortest text that reads back as the same float, positional (no exponent, no ``nan``)."""
+    """Shortest positional text that reads back as the same float (``"12.5"``, ``"1234"``)."""
     if not math.isfinite(value):
         raise EncodeError(f"non-finite number {value}")
-    return format(Decimal(repr(float(value))), "f")
+    text = format(Decimal(repr(float(value))), "f")
+    return text.removesuffix(".0")
 
 
 def _write_mini(value: int) -> str:
@@ -221,10 +354,7 @@ def format_time_of_day(seconds: float, decimals: int) -> str:
 
 
 def _read_date(text: str) -> dt.date:
-    try:
-        return dt.date(int(text[:4]), int(text[4:6]), int(text[6:8]))
-    except ValueError:
-        raise FieldValueError(f"expected a date YYYYMMDD, found {text!r}") from None
+    return dt.date(int(text[:4]), int(text[4:6]), int(text[6:8]))  # ValueError: not a real date
 
 
 def _write_date(value: dt.date) -> str:
@@ -233,9 +363,7 @@ def _write_date(value: dt.date) -> str:
 
 UINT = _codec("uint", r"[0-9]+", "an unsigned integer", int, _write_uint)
 INT = _codec("int", r"[+-]?[0-9]+", "an integer", int, str)
-FLOAT = _codec(
-    "float", r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", "a number", float, _write_float
-)
+FLOAT = _codec("float", r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)", "a decimal number", _read_float, _write_float)
 BOOL = _codec("bool", r"[01]", "0 or 1", lambda t: t == "1", lambda v: "1" if v else "0")
 HEX = _codec("hex", r"(?:[0-9A-Fa-f]{2})*", "even-length hex", bytes.fromhex, lambda v: v.hex().upper())
 """Payload hex: UPPERCASE out, either case in (acomms and goby write lowercase: §1 **[S]**)."""
@@ -267,100 +395,11 @@ DATE_TIME = _codec(
 """The MM2 ``$CACST`` TOA ``YYYYMMDDhhmmss.ffffff`` <-> (date, seconds of day), written with
 exactly 6 decimals (§2 **[S]**, §9)."""
 
-
-# --------------------------------------------------------------------------- field helpers
-
-
-def check_field_count(sentence_id: str, values: Sequence[str], low: int, high: int | None) -> None:
-    """Raise :class:`FieldCountError` unless ``low <= len(values) <= high`` (``None``: no upper bound)."""
-    if len(values) < low or (high is not None and len(values) > high):
-        expected = f"{low}" if low == high else f"{low}..{high if high is not None else ''}"
-        raise FieldCountError(f"{sentence_id} expects {expected} fields, found {len(values)}")
-
-
-def decode_field(sentence_id: str, index: int, name: str, codec: FieldCodec[Any], text: str) -> Any:
-    """Decode field ``index`` (0-based, reported 1-based), naming it in any error."""
-    try:
-        return codec.decode(text)
-    except FieldValueError as err:
-        raise FieldValueError(f"{sentence_id} field {index + 1} ({name}): {err.reason}") from None
-
-
-def decode_named(
-    sentence_id: str, values: Sequence[str], start: int, layout: Sequence[tuple[str, FieldCodec[Any]]]
-) -> dict[str, Any]:
-    """Decode consecutive fields from ``values[start]`` by a ``(name, codec)`` layout; an absent
-    trailing optional field reads as ``None``."""
-    out: dict[str, Any] = {}
-    for offset, (name, codec) in enumerate(layout):
-        i = start + offset
-        out[name] = decode_field(sentence_id, i, name, codec, values[i]) if i < len(values) else None
-    return out
-
-
-def encode_values(sentence_id: str, values: Sequence[Any], codecs: Sequence[FieldCodec[Any]]) -> list[str]:
-    """Encode ``values`` with their codecs; trailing ``None`` (optional) values are left out."""
-    values = list(values)
-    while values and values[-1] is None and codecs[len(values) - 1].optional:
-        values.pop()
-    out = []
-    for i, (value, codec) in enumerate(zip(values, codecs), start=1):
-        if value is None and not codec.optional:
-            raise EncodeError(f"{sentence_id} field {i} is required")
-        out.append(codec.encode(value))
-    return out
-
-
-# --------------------------------------------------------------------------- typed sentence base
-
-
-@functools.cache
-def _value_field_names(cls: type[Sentence]) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls) if f.name != "checksum_present")
-
-
-@dataclass(frozen=True)
-class Sentence:
-    """Base of every typed sentence. ``checksum_present`` is ``False`` for a line read without
-    ``*CS`` (accepted, §1 **[S]**); it takes no part in equality and ``encode`` always writes one."""
-
-    SENTENCE_ID: ClassVar[str] = ""
-    LAYOUT: ClassVar[tuple[FieldCodec[Any], ...]] = ()
-
-    checksum_present: bool = field(default=True, kw_only=True, compare=False, repr=False)
-
-    @property
-    def sentence_id(self) -> str:
-        """The 5-character ID, e.g. ``"CARXD"``."""
-        return self.SENTENCE_ID
-
-    @classmethod
-    def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
-        """Build from the trimmed fields after the ID, by ``LAYOUT``."""
-        names = _value_field_names(cls)
-        required = sum(1 for c in cls.LAYOUT if not c.optional)
-        check_field_count(cls.SENTENCE_ID, values, required, len(cls.LAYOUT))
-        decoded = decode_named(cls.SENTENCE_ID, values, 0, list(zip(names, cls.LAYOUT)))
-        return cls(**decoded, checksum_present=checksum_present)
-
-    def to_fields(self) -> list[str]:
-        """The fields after the ID, as written on the wire."""
-        values = [getattr(self, name) for name in _value_field_names(type(self))]
-        return encode_values(self.SENTENCE_ID, values, self.LAYOUT)
-
-
-@dataclass(frozen=True)
-class UnknownSentence(Sentence):
-    """A well-formed sentence of a type we do not decode (``$SNTTA``, ``$CATMS``, ``$UPDONE``...).
-    Reported, not an error (issue 4)."""
-
-    talker: str
-    type: str
-    fields: tuple[str, ...]
-
-    @property
-    def sentence_id(self) -> str:
-        return self.talker + self.type
-
-    def to_fields(self) -> list[str]:
-        return list(self.fields)
+__all__ = [
+    "BOOL", "DATE", "DATE_TIME", "FLOAT", "HEX", "HHMMSS", "INT", "MAX_LINE_BYTES", "MINI",
+    "MINI_PACKET_MAX", "NAME", "TEXT", "TIME_OF_DAY_4", "TIME_OF_DAY_6", "UINT", "ChecksumError",
+    "EncodeError", "FieldCodec", "FieldCountError", "FieldValueError", "FramingError", "Line",
+    "LineError", "LineErrorKind", "LineSplitter", "NonAsciiError", "ProtocolError", "RawSentence",
+    "SplitterEvent", "format_time_of_day", "frame_sentence", "nmea_checksum", "optional",
+    "split_sentence",
+]  # fmt: skip

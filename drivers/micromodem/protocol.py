@@ -1,18 +1,18 @@
 """WHOI Micro-Modem protocol: bytes in, typed sentences out, and back. Pure: no I/O, no clock.
 
-Reference: ``shared/reference/micromodem.md`` (§1 framing, §2-§5 sentences). The public API:
+Reference: ``shared/reference/micromodem.md``, §1 framing to §5 ranging. The public API:
 
-* :class:`LineSplitter` turns raw serial bytes, in any chunking, into :class:`Line` events and
-  :class:`LineError` events (garbage, overlong, non-ASCII, truncated), never an exception.
-* :func:`parse_sentence` turns one line into a typed :class:`Sentence` (an
-  :class:`UnknownSentence` for a well-formed line of a type we do not decode) or raises a
-  :class:`ProtocolError` subclass carrying the raw line.
-* :func:`encode` writes any sentence, host side (``CC``) or modem side (``CA``, for the
-  emulator), as a full line with an UPPERCASE checksum and CR LF.
-* :func:`pps_owtt` / :func:`pps_owtt_from` read a one-way travel time out of a synchronous TOA.
+* :class:`LineSplitter`: raw serial bytes, in any chunking -> :class:`Line` and :class:`LineError`
+  events (garbage, overlong, non-ASCII, truncated), never an exception.
+* :func:`parse_sentence`: one line -> a typed :class:`Sentence` (an :class:`UnknownSentence`
+  for a well-formed line of a type we do not decode), or a :class:`ProtocolError` subclass
+  carrying the raw line.
+* :func:`encode`: any sentence, host side (``CC``) or modem side (``CA``, for the emulator) ->
+  a full line with an UPPERCASE checksum and CR LF.
+* :func:`pps_owtt` / :func:`pps_owtt_from`: the one-way travel time in a synchronous TOA.
 
-Framing, field codecs and the sentence base live in :mod:`.nmea`, the simple sentences in
-:mod:`.sentences`; this module adds the versioned statistics sentences ``$CAXST``/``$CACST``.
+Framing, the splitter and field codecs live in :mod:`.nmea`; the sentence base and the simple
+sentences in :mod:`.sentences`; this module adds the ranging (§5) and statistics (§2) sentences.
 Everything public in those modules is re-exported here.
 """
 
@@ -28,154 +28,76 @@ from types import MappingProxyType
 from typing import Any, Self
 
 from . import nmea, sentences
-from .nmea import *  # noqa: F403 -- re-export: errors, framing, codecs, Sentence
-from .nmea import (
-    EncodeError,
-    FieldCodec,
-    FieldCountError,
-    FieldValueError,
-    Sentence,
-    UnknownSentence,
-    check_field_count,
-    decode_field,
-    decode_named,
-    encode_values,
-)
-from .sentences import *  # noqa: F403 -- re-export: the simple sentences
-from .sentences import TimeOfArrival
+from .nmea import *  # noqa: F403 -- re-export: errors, framing, splitter, codecs
+from .nmea import BOOL, DATE, DATE_TIME, FLOAT, INT, TIME_OF_DAY_4, TIME_OF_DAY_6, UINT, FieldCodec, optional
+from .sentences import *  # noqa: F403 -- re-export: the sentence base and the simple sentences
+from .sentences import Sentence, UnknownSentence, check_field_count, decode_field, decode_named, encode_values
 
-MAX_LINE_BYTES = 300
-"""Default cap on a line, from ``$`` to the terminator. It fits a rate 0-2 frame (64 bytes =
-128 hex digits); a rate 3-5 frame is 256 bytes (512 hex digits), so a driver using those rates
-must raise the cap to about 560 (§4 **[2]**)."""
-
-_LINE_SPECIAL_RE = re.compile(rb"[$\r\n]")
-_NOT_PRINTABLE_RE = re.compile(rb"[^\x20-\x7e]")
-
-
-# --------------------------------------------------------------------------- line splitter
-
-
-class LineErrorKind(enum.Enum):
-    """What was wrong with a run of bytes the splitter threw away."""
-
-    GARBAGE = "garbage"
-    """Bytes outside any sentence: before a ``$``, or a whole line with no ``$``."""
-    OVERLONG = "overlong"
-    """A sentence longer than the cap; ``raw`` holds only its first ``max_line_bytes`` bytes."""
-    NON_ASCII = "non_ascii"
-    """A sentence holding a byte outside printable ASCII (0x20-0x7E)."""
-    TRUNCATED = "truncated"
-    """A sentence cut short by the next ``$`` (a lost terminator) or by :meth:`LineSplitter.flush`."""
+# ----------------------------------------------------------------------------- ranging (§5)
 
 
 @dataclass(frozen=True)
-class Line:
-    """One complete line, from ``$`` up to (not including) its CR/LF terminator."""
-
-    raw: bytes
+class _Ping(Sentence):
+    src: int
+    dest: int
+    LAYOUT = (UINT, UINT)
 
 
 @dataclass(frozen=True)
-class LineError:
-    """Bytes the splitter discarded: ``length`` bytes in all, of which ``raw`` holds the first
-    ``max_line_bytes`` (all of them, except for an ``OVERLONG`` line)."""
+class PingCommand(_Ping):
+    """``$CCMPC,SRC,DEST``: two-way ping (§5 **[2]**)."""
 
-    kind: LineErrorKind
-    raw: bytes
-    length: int
+    SENTENCE_ID = "CCMPC"
 
 
-SplitterEvent = Line | LineError
+@dataclass(frozen=True)
+class PingEcho(_Ping):
+    """``$CAMPC,SRC,DEST``: echo of ``$CCMPC`` (§5 **[2]**)."""
+
+    SENTENCE_ID = "CAMPC"
 
 
-class LineSplitter:
-    """Turns a raw byte stream, in any chunking, into :class:`Line` and :class:`LineError` events.
+@dataclass(frozen=True)
+class PingReceived(_Ping):
+    """``$CAMPA,SRC,DEST``: a ping was received; the modem answers by itself (§5 **[2]**)."""
 
-    * A line starts at ``$`` and ends at CR, LF or CR LF (§1 **[S]**); empty lines are ignored.
-    * Bytes outside a sentence are ``GARBAGE``, reported in runs of at most ``max_line_bytes``.
-    * A ``$`` before the terminator ends the sentence in progress as ``TRUNCATED`` and starts a
-      new one, so a lost CR LF costs one sentence, not two.
-    * A line longer than ``max_line_bytes`` is ``OVERLONG``; memory stays bounded.
-    * A line holding bytes outside printable ASCII is ``NON_ASCII``.
+    SENTENCE_ID = "CAMPA"
 
-    The events depend only on the byte sequence, never on how it was chunked.
-    """
 
-    def __init__(self, max_line_bytes: int = MAX_LINE_BYTES) -> None:
-        if max_line_bytes < 1:
-            raise ValueError("max_line_bytes must be at least 1")
-        self.max_line_bytes = max_line_bytes
-        self._line = bytearray()  # the sentence in progress (starts with b"$"), capped
-        self._line_length = 0  # its full length so far
-        self._garbage = bytearray()
+@dataclass(frozen=True)
+class PingReply(Sentence):
+    """``$CAMPR,SRC,DEST[,TRAVELTIME]``: ``src`` (the pinged modem) answered ``dest`` (us).
+    ``owtt_s`` is the ONE-way travel time in seconds, already halved by the modem; the field may
+    be missing, which goby tolerates (§5 **[2]**)."""
 
-    def feed(self, data: bytes) -> list[SplitterEvent]:
-        """Consume ``data``; return the events it completes, in stream order."""
-        out: list[SplitterEvent] = []
-        pos = 0
-        while pos < len(data):
-            match = _LINE_SPECIAL_RE.search(data, pos)
-            end = len(data) if match is None else match.start()
-            self._append(data[pos:end], out)
-            if match is None:
-                break
-            self._end_line(out, terminated=data[end] != ord("$"))
-            self._flush_garbage(out)
-            if data[end] == ord("$"):
-                self._line, self._line_length = bytearray(b"$"), 1
-            pos = end + 1
-        return out
+    SENTENCE_ID = "CAMPR"
+    LAYOUT = (UINT, UINT, optional(FLOAT))
+    src: int
+    dest: int
+    owtt_s: float | None = None
 
-    def flush(self) -> list[SplitterEvent]:
-        """Report what is pending (a partial line as ``TRUNCATED``, garbage) and reset; call it
-        when the stream closes or reconnects."""
-        out: list[SplitterEvent] = []
-        self._end_line(out, terminated=False)
-        self._flush_garbage(out)
-        return out
 
-    def _append(self, chunk: bytes, out: list[SplitterEvent]) -> None:
-        if self._line:
-            self._line_length += len(chunk)
-            self._line += chunk[: max(0, self.max_line_bytes - len(self._line))]
-            return
-        self._garbage += chunk
-        while len(self._garbage) >= self.max_line_bytes:
-            run = bytes(self._garbage[: self.max_line_bytes])
-            del self._garbage[: self.max_line_bytes]
-            out.append(LineError(LineErrorKind.GARBAGE, run, len(run)))
+@dataclass(frozen=True)
+class TimeOfArrival(Sentence):
+    """``$CATOA,hhmmss.ssss,MODE``: MM1 time of arrival of the last packet with ``TOA=1`` and
+    ``SNV=1``; ``clock_mode`` uses the MM1 0-3 enum (§5 **[2]**)."""
 
-    def _end_line(self, out: list[SplitterEvent], *, terminated: bool) -> None:
-        if not self._line:
-            return
-        raw = bytes(self._line)
-        if self._line_length > self.max_line_bytes:
-            out.append(LineError(LineErrorKind.OVERLONG, raw, self._line_length))
-        elif not terminated:
-            out.append(LineError(LineErrorKind.TRUNCATED, raw, len(raw)))
-        elif _NOT_PRINTABLE_RE.search(raw):
-            out.append(LineError(LineErrorKind.NON_ASCII, raw, len(raw)))
-        else:
-            out.append(Line(raw))
-        self._line, self._line_length = bytearray(), 0
-
-    def _flush_garbage(self, out: list[SplitterEvent]) -> None:
-        if self._garbage:
-            out.append(LineError(LineErrorKind.GARBAGE, bytes(self._garbage), len(self._garbage)))
-            self._garbage = bytearray()
+    SENTENCE_ID = "CATOA"
+    LAYOUT = (TIME_OF_DAY_4, INT)
+    toa_s: float
+    clock_mode: int
 
 
 # --------------------------------------------------------------------- statistics (§2 [S]/[2])
 
 _Layout = tuple[tuple[str, FieldCodec[Any]], ...]
 _XST_BODY: _Layout = (
-    ("clock_mode", nmea.INT), ("mode", nmea.INT), ("probe_length", nmea.INT), ("bandwidth_hz", nmea.INT),
-    ("carrier_hz", nmea.INT), ("rate", nmea.UINT), ("src", nmea.UINT), ("dest", nmea.UINT),
-    ("ack", nmea.BOOL), ("nframes_expected", nmea.UINT), ("nframes_sent", nmea.UINT),
-    ("packet_type", nmea.INT), ("nbytes", nmea.UINT),
+    ("clock_mode", INT), ("mode", INT), ("probe_length", INT), ("bandwidth_hz", INT),
+    ("carrier_hz", INT), ("rate", UINT), ("src", UINT), ("dest", UINT),
+    ("ack", BOOL), ("nframes_expected", UINT), ("nframes_sent", UINT),
+    ("packet_type", INT), ("nbytes", UINT),
 )  # fmt: skip
-_XST_EXTRA: _Layout = (("actual_carrier_hz", nmea.INT), ("pwramp_txlevel", nmea.INT))
+_XST_EXTRA: _Layout = (("actual_carrier_hz", INT), ("pwramp_txlevel", INT))
 
 
 @dataclass(frozen=True)
@@ -211,8 +133,8 @@ class TxStats(Sentence):
 
     @staticmethod
     def _layout(version: int) -> _Layout:
-        tod = nmea.TIME_OF_DAY_4 if version == 0 else nmea.TIME_OF_DAY_6
-        return (("date", nmea.DATE), ("time_of_day_s", tod), *_XST_BODY, *_XST_EXTRA[: max(0, version - 6)])
+        tod = TIME_OF_DAY_4 if version == 0 else TIME_OF_DAY_6
+        return (("date", DATE), ("time_of_day_s", tod), *_XST_BODY, *_XST_EXTRA[: max(0, version - 6)])
 
     @classmethod
     def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
@@ -221,9 +143,9 @@ class TxStats(Sentence):
         if len(values[0]) == 8:  # a date first: the MM1 layout (goby: "field 1 > 19700000")
             version, start = 0, 0
         else:
-            version, start = decode_field(sid, 0, "version", nmea.UINT, values[0]), 1
+            version, start = decode_field(sid, 0, "version", UINT, values[0]), 1
             if version not in (6, 7, 8):
-                raise FieldValueError(f"{sid}: unsupported version {version}")
+                raise nmea.FieldValueError(f"{sid}: unsupported version {version}")
         layout = cls._layout(version)
         check_field_count(sid, values, start + len(layout), start + len(layout))
         decoded = decode_named(sid, values, start, layout)
@@ -232,26 +154,26 @@ class TxStats(Sentence):
     def to_fields(self) -> list[str]:
         v = self.version
         if v not in (0, 6, 7, 8) or any(getattr(self, n) is not None for n, _ in _XST_EXTRA[max(0, v - 6) :]):
-            raise EncodeError(f"CAXST version {v} cannot carry these fields")
+            raise nmea.EncodeError(f"CAXST version {v} cannot carry these fields")
         layout = self._layout(v)
         out = encode_values(self.SENTENCE_ID, [getattr(self, n) for n, _ in layout], [c for _, c in layout])
         return out if v == 0 else [str(v), *out]
 
 
 _CST_BODY: _Layout = (
-    ("clock_mode", nmea.INT), ("mfd_peak", nmea.FLOAT), ("mfd_pow_db", nmea.FLOAT), ("mfd_ratio", nmea.FLOAT),
-    ("spl_db", nmea.FLOAT), ("agn", nmea.FLOAT), ("shift_ainp", nmea.FLOAT), ("shift_ain", nmea.FLOAT),
-    ("shift_mfd", nmea.FLOAT), ("shift_p2b", nmea.FLOAT), ("rate", nmea.UINT), ("src", nmea.UINT),
-    ("dest", nmea.UINT), ("psk_error", nmea.INT), ("packet_type", nmea.INT), ("nframes", nmea.UINT),
-    ("nbad_frames", nmea.UINT), ("snr_rss_db", nmea.FLOAT), ("snr_in_db", nmea.FLOAT),
-    ("snr_out_db", nmea.FLOAT), ("snr_symbols_db", nmea.FLOAT), ("mse_db", nmea.FLOAT), ("dqf", nmea.INT),
-    ("doppler_m_per_s", nmea.FLOAT),
+    ("clock_mode", INT), ("mfd_peak", FLOAT), ("mfd_pow_db", FLOAT), ("mfd_ratio", FLOAT),
+    ("spl_db", FLOAT), ("agn", FLOAT), ("shift_ainp", FLOAT), ("shift_ain", FLOAT),
+    ("shift_mfd", FLOAT), ("shift_p2b", FLOAT), ("rate", UINT), ("src", UINT),
+    ("dest", UINT), ("psk_error", INT), ("packet_type", INT), ("nframes", UINT),
+    ("nbad_frames", UINT), ("snr_rss_db", FLOAT), ("snr_in_db", FLOAT),
+    ("snr_out_db", FLOAT), ("snr_symbols_db", FLOAT), ("mse_db", FLOAT), ("dqf", INT),
+    ("doppler_m_per_s", FLOAT),
 )  # fmt: skip
-_CST_LATE: _Layout = (("noise_stddev", nmea.FLOAT), ("carrier_hz", nmea.FLOAT), ("bandwidth_hz", nmea.FLOAT))
-_CST_LATE_OPTIONAL: _Layout = tuple((n, nmea.optional(c)) for n, c in _CST_LATE)
+_CST_LATE: _Layout = (("noise_stddev", FLOAT), ("carrier_hz", FLOAT), ("bandwidth_hz", FLOAT))
+_CST_LATE_OPTIONAL: _Layout = tuple((n, optional(c)) for n, c in _CST_LATE)
 _CST_V8: _Layout = (
-    ("sequence_number", nmea.UINT), ("data_rate", nmea.INT), ("num_data_frames", nmea.UINT),
-    ("num_bad_data_frames", nmea.UINT),
+    ("sequence_number", UINT), ("data_rate", INT), ("num_data_frames", UINT),
+    ("num_bad_data_frames", UINT),
 )  # fmt: skip
 
 
@@ -321,22 +243,22 @@ class CycleStats(Sentence):
     def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
         sid = cls.SENTENCE_ID
         check_field_count(sid, values, 26, None)
-        first = decode_field(sid, 0, "mode or version", nmea.INT, values[0])
+        first = decode_field(sid, 0, "mode or version", INT, values[0])
         toa_date: dt.date | None
         if first < 6:  # MM1: the first field is the mode (0-2), no version field
             check_field_count(sid, values, 26, 29)
             version, start, tail, toa_date = 0, 2, _CST_LATE_OPTIONAL, None
-            toa_s = decode_field(sid, 1, "toa", nmea.TIME_OF_DAY_4, values[1])
+            toa_s = decode_field(sid, 1, "toa", TIME_OF_DAY_4, values[1])
         elif first in (6, 7, 8):
             version, start, tail = first, 3, _CST_LATE + (_CST_V8 if first == 8 else ())
             check_field_count(sid, values, 34 if version == 8 else 30, 30 if version == 6 else None)
-            toa_date, toa_s = decode_field(sid, 2, "toa", nmea.DATE_TIME, values[2])
+            toa_date, toa_s = decode_field(sid, 2, "toa", DATE_TIME, values[2])
         else:
-            raise FieldValueError(f"{sid}: unsupported version {first}")
+            raise nmea.FieldValueError(f"{sid}: unsupported version {first}")
         layout = _CST_BODY + tail
         return cls(
             version=version,
-            mode=decode_field(sid, start - 2, "mode", nmea.INT, values[start - 2]),
+            mode=decode_field(sid, start - 2, "mode", INT, values[start - 2]),
             toa_s=toa_s,
             toa_date=toa_date,
             **decode_named(sid, values, start, layout),
@@ -345,19 +267,22 @@ class CycleStats(Sentence):
         )
 
     def to_fields(self) -> list[str]:
-        v = self.version
-        v8_set = any(getattr(self, n) is not None for n, _ in _CST_V8)
+        v, v8_set = self.version, any(getattr(self, n) is not None for n, _ in _CST_V8)
+        no_extra = not self.extra_fields
+        fits = {0: no_extra and self.toa_date is None, 6: no_extra, 7: True, 8: True}
+        if not fits.get(v, False) or (v and self.toa_date is None) or (v8_set and v != 8):
+            raise nmea.EncodeError(f"CACST version {v}: toa_date, extra_fields or v8 fields do not fit")
         head: list[Any]
-        if v == 0 and self.toa_date is None and not self.extra_fields and not v8_set:
-            head, head_codecs, tail = [self.mode, self.toa_s], [nmea.INT, nmea.TIME_OF_DAY_4], _CST_LATE_OPTIONAL
-        elif v in (6, 7, 8) and self.toa_date is not None and (v > 6 or not self.extra_fields) and (v == 8 or not v8_set):
-            head = [v, self.mode, (self.toa_date, self.toa_s)]
-            head_codecs, tail = [nmea.UINT, nmea.INT, nmea.DATE_TIME], _CST_LATE + (_CST_V8 if v == 8 else ())
+        codecs: list[FieldCodec[Any]]
+        if v == 0:
+            head, codecs, tail = [self.mode, self.toa_s], [INT, TIME_OF_DAY_4], _CST_LATE_OPTIONAL
         else:
-            raise EncodeError(f"CACST version {v}: toa_date, extra_fields or v8 fields do not fit the layout")
+            head, codecs = [v, self.mode, (self.toa_date, self.toa_s)], [UINT, INT, DATE_TIME]
+            tail = _CST_LATE + (_CST_V8 if v == 8 else ())
         layout = _CST_BODY + tail
         values = [*head, *(getattr(self, n) for n, _ in layout)]
-        return [*encode_values(self.SENTENCE_ID, values, [*head_codecs, *(c for _, c in layout)]), *self.extra_fields]
+        out = encode_values(self.SENTENCE_ID, values, [*codecs, *(c for _, c in layout)])
+        return [*out, *self.extra_fields]
 
 
 # ---------------------------------------------------------------------------- parse / encode
@@ -371,8 +296,8 @@ SENTENCE_TYPES: Mapping[str, type[Sentence]] = MappingProxyType(
             sentences.CycleInit, sentences.CycleInitReport, sentences.DataRequest, sentences.TxData,
             sentences.TxDataEcho, sentences.RxData, sentences.Ack, sentences.TxStarted, sentences.TxFinished,
             sentences.RxStarted, sentences.MiniPacketSend, sentences.MiniPacketEcho,
-            sentences.MiniPacketReceived, sentences.PingCommand, sentences.PingEcho, sentences.PingReceived,
-            sentences.PingReply, TimeOfArrival, TxStats, CycleStats,
+            sentences.MiniPacketReceived, PingCommand, PingEcho, PingReceived,
+            PingReply, TimeOfArrival, TxStats, CycleStats,
         )
     }
 )  # fmt: skip
@@ -393,7 +318,7 @@ def parse_sentence(line: str | bytes, *, require_checksum: bool = False) -> Sent
         return UnknownSentence(talker, kind, frame.fields, checksum_present=frame.checksum_present)
     try:
         return cls.from_fields(frame.fields, checksum_present=frame.checksum_present)
-    except (FieldCountError, FieldValueError) as err:
+    except (nmea.FieldCountError, nmea.FieldValueError) as err:
         raise type(err)(err.reason, line) from None
 
 
@@ -459,9 +384,9 @@ def pps_owtt_from(msg: CycleStats | TimeOfArrival, encoding: ClockModeEncoding |
 
 
 __all__ = [
-    "MAX_LINE_BYTES", "SENTENCE_TYPES", "ClockModeEncoding", "CycleStats", "Line", "LineError",
-    "LineErrorKind", "LineSplitter", "PpsOwtt", "SplitterEvent", "TxStats", "clock_mode_encoding_for",
-    "clock_mode_synced", "encode", "parse_sentence", "pps_owtt", "pps_owtt_from",
+    "SENTENCE_TYPES", "ClockModeEncoding", "CycleStats", "PingCommand", "PingEcho", "PingReceived",
+    "PingReply", "PpsOwtt", "TimeOfArrival", "TxStats", "clock_mode_encoding_for", "clock_mode_synced",
+    "encode", "parse_sentence", "pps_owtt", "pps_owtt_from",
 ]  # fmt: skip
 __all__ += nmea.__all__
 __all__ += sentences.__all__

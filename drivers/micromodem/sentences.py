@@ -1,45 +1,122 @@
-"""Typed Micro-Modem sentences: one frozen dataclass per sentence type, each with its field layout.
+"""Typed Micro-Modem sentences: the frozen-dataclass base, and the configuration, clock, status,
+data-transfer and mini-packet sentences. (Ranging and statistics sentences: :mod:`.protocol`.)
 
-Reference: ``shared/reference/micromodem.md`` §2 (configuration, clock, status, ``$CAXST``,
-``$CACST``), §3 (data transfer, mini-packets), §5 (ranging, ``$CATOA``). Confidence tags are
-quoted where a layout rests on a single source. Field names carry units (``_s``, ``_hz``,
-``_db``); times of day are seconds since 00:00 UTC; frame numbers are the modem's 1-based ones.
+Reference: ``shared/reference/micromodem.md`` §2 (configuration, clock, status) and §3 (data
+transfer, mini-packets); each class quotes its confidence tag. Field names carry units (``_s``);
+times of day are seconds since 00:00 UTC; frame numbers are the modem's 1-based ones.
 
-Every class reads itself from its trimmed fields (:meth:`Sentence.from_fields`, raising
+A class reads itself from its trimmed fields (:meth:`Sentence.from_fields`, raising
 :class:`FieldCountError` / :class:`FieldValueError`) and writes them back (:meth:`Sentence.to_fields`,
-raising :class:`EncodeError`). Simple sentences declare ``LAYOUT``: one codec per dataclass field,
-in order; optional fields come last and may be left out on the wire.
+raising :class:`EncodeError`). A simple sentence declares ``LAYOUT``, one codec per dataclass
+field in order; optional fields come last and may be left out on the wire.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
-from .nmea import (
-    BOOL,
-    FLOAT,
-    HEX,
-    HHMMSS,
-    INT,
-    MINI,
-    NAME,
-    TEXT,
-    TIME_OF_DAY_4,
-    UINT,
-    EncodeError,
-    FieldCodec,
-    FieldValueError,
-    check_field_count,
-    decode_field,
-    decode_named,
-    encode_values,
-    optional,
-)
+from . import nmea
+from .nmea import BOOL, HEX, HHMMSS, INT, MINI, NAME, TEXT, UINT, FieldCodec, optional
+
+# --------------------------------------------------------------------------- field helpers
+
+
+def check_field_count(sentence_id: str, values: Sequence[str], low: int, high: int | None) -> None:
+    """Raise :class:`FieldCountError` unless ``low <= len(values) <= high`` (``None``: no upper bound)."""
+    if len(values) < low or (high is not None and len(values) > high):
+        expected = f"{low}" if low == high else f"{low}..{high if high is not None else ''}"
+        raise nmea.FieldCountError(f"{sentence_id} expects {expected} fields, found {len(values)}")
+
+
+def decode_field(sentence_id: str, index: int, name: str, codec: FieldCodec[Any], text: str) -> Any:
+    """Decode field ``index`` (0-based, reported 1-based), naming it in any error."""
+    try:
+        return codec.decode(text)
+    except nmea.FieldValueError as err:
+        raise nmea.FieldValueError(f"{sentence_id} field {index + 1} ({name}): {err.reason}") from None
+
+
+def decode_named(
+    sentence_id: str, values: Sequence[str], start: int, layout: Sequence[tuple[str, FieldCodec[Any]]]
+) -> dict[str, Any]:
+    """Decode consecutive fields from ``values[start]`` by a ``(name, codec)`` layout; an absent
+    trailing optional field reads as ``None``."""
+    out: dict[str, Any] = {}
+    for offset, (name, codec) in enumerate(layout):
+        i = start + offset
+        out[name] = decode_field(sentence_id, i, name, codec, values[i]) if i < len(values) else None
+    return out
+
+
+def encode_values(sentence_id: str, values: Sequence[Any], codecs: Sequence[FieldCodec[Any]]) -> list[str]:
+    """Encode ``values`` with their codecs; trailing ``None`` (optional) values are left out."""
+    values = list(values)
+    while values and values[-1] is None and codecs[len(values) - 1].optional:
+        values.pop()
+    out = []
+    for i, (value, codec) in enumerate(zip(values, codecs), start=1):
+        if value is None and not codec.optional:
+            raise nmea.EncodeError(f"{sentence_id} field {i} is required")
+        out.append(codec.encode(value))
+    return out
+
+
+# --------------------------------------------------------------------------- typed sentence base
+
+
+def _value_field_names(cls: type[Sentence]) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls) if f.name != "checksum_present")
+
+
+@dataclass(frozen=True)
+class Sentence:
+    """Base of every typed sentence. ``checksum_present`` is ``False`` for a line read without
+    ``*CS`` (accepted, §1 **[S]**); it takes no part in equality and ``encode`` always writes one."""
+
+    SENTENCE_ID: ClassVar[str] = ""
+    LAYOUT: ClassVar[tuple[FieldCodec[Any], ...]] = ()
+
+    checksum_present: bool = field(default=True, kw_only=True, compare=False, repr=False)
+
+    @property
+    def sentence_id(self) -> str:
+        """The 5-character ID, e.g. ``"CARXD"``."""
+        return self.SENTENCE_ID
+
+    @classmethod
+    def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
+        """Build from the trimmed fields after the ID, by ``LAYOUT``."""
+        names = _value_field_names(cls)
+        required = sum(1 for c in cls.LAYOUT if not c.optional)
+        check_field_count(cls.SENTENCE_ID, values, required, len(cls.LAYOUT))
+        decoded = decode_named(cls.SENTENCE_ID, values, 0, list(zip(names, cls.LAYOUT)))
+        return cls(**decoded, checksum_present=checksum_present)
+
+    def to_fields(self) -> list[str]:
+        """The fields after the ID, as written on the wire."""
+        values = [getattr(self, name) for name in _value_field_names(type(self))]
+        return encode_values(self.SENTENCE_ID, values, self.LAYOUT)
+
+
+@dataclass(frozen=True)
+class UnknownSentence(Sentence):
+    """A well-formed sentence of a type we do not decode (``$SNTTA``, ``$CATMS``, ``$UPDONE``...).
+    Reported, not an error (issue 4)."""
+
+    talker: str
+    type: str
+    fields: tuple[str, ...]
+
+    @property
+    def sentence_id(self) -> str:
+        return self.talker + self.type
+
+    def to_fields(self) -> list[str]:
+        return list(self.fields)
 
 
 # --------------------------------------------------------------- configuration and clock (§2)
@@ -81,21 +158,20 @@ class _Clock(Sentence):
     """``YYYY,MM,DD,hh,mm,ss`` as an aware UTC datetime with whole seconds."""
 
     utc: dt.datetime
-    LAYOUT = (UINT,) * 6
 
     @classmethod
     def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
         check_field_count(cls.SENTENCE_ID, values, 6, 6)
-        parts = [decode_field(cls.SENTENCE_ID, i, "clock", UINT, v) for i, v in enumerate(values)]
+        y, mo, d, h, mi, s = (decode_field(cls.SENTENCE_ID, i, "time", UINT, t) for i, t in enumerate(values))
         try:
-            utc = dt.datetime(*parts, tzinfo=dt.UTC)
-        except ValueError as err:
-            raise FieldValueError(f"{cls.SENTENCE_ID}: not a valid date and time ({err})") from None
+            utc = dt.datetime(y, mo, d, h, mi, s, tzinfo=dt.UTC)
+        except (ValueError, OverflowError) as err:
+            raise nmea.FieldValueError(f"{cls.SENTENCE_ID}: not a valid date and time ({err})") from None
         return cls(utc, checksum_present=checksum_present)
 
     def to_fields(self) -> list[str]:
         if self.utc.utcoffset() is None or self.utc.microsecond:
-            raise EncodeError(f"{self.SENTENCE_ID} needs an aware datetime with whole seconds")
+            raise nmea.EncodeError(f"{self.SENTENCE_ID} needs an aware datetime with whole seconds")
         t = self.utc.astimezone(dt.UTC)
         return [f"{t.year:04d}", *(f"{v:02d}" for v in (t.month, t.day, t.hour, t.minute, t.second))]
 
@@ -320,57 +396,10 @@ class MiniPacketReceived(_Mini):
     SENTENCE_ID = "CAMUA"
 
 
-# ----------------------------------------------------------------------------- ranging (§5)
-
-
-@dataclass(frozen=True)
-class _Ping(Sentence):
-    src: int
-    dest: int
-    LAYOUT = (UINT, UINT)
-
-
-@dataclass(frozen=True)
-class PingCommand(_Ping):
-    """``$CCMPC,SRC,DEST``: two-way ping (§5 **[2]**)."""
-
-    SENTENCE_ID = "CCMPC"
-
-
-@dataclass(frozen=True)
-class PingEcho(_Ping):
-    """``$CAMPC,SRC,DEST``: echo of ``$CCMPC`` (§5 **[2]**)."""
-
-    SENTENCE_ID = "CAMPC"
-
-
-@dataclass(frozen=True)
-class PingReceived(_Ping):
-    """``$CAMPA,SRC,DEST``: a ping was received; the modem answers by itself (§5 **[2]**)."""
-
-    SENTENCE_ID = "CAMPA"
-
-
-@dataclass(frozen=True)
-class PingReply(Sentence):
-    """``$CAMPR,SRC,DEST[,TRAVELTIME]``: ``src`` (the pinged modem) answered ``dest`` (us).
-    ``owtt_s`` is the ONE-way travel time in seconds, already halved by the modem; the field may
-    be missing, which goby tolerates (§5 **[2]**)."""
-
-    SENTENCE_ID = "CAMPR"
-    LAYOUT = (UINT, UINT, optional(FLOAT))
-    src: int
-    dest: int
-    owtt_s: float | None = None
-
-
-@dataclass(frozen=True)
-class TimeOfArrival(Sentence):
-    """``$CATOA,hhmmss.ssss,MODE``: MM1 time of arrival of the last packet with ``TOA=1`` and
-    ``SNV=1``; ``clock_mode`` uses the MM1 0-3 enum (§5 **[2]**)."""
-
-    SENTENCE_ID = "CATOA"
-    LAYOUT = (TIME_OF_DAY_4, INT)
-    toa_s: float
-    clock_mode: int
-
+__all__ = [
+    "Ack", "ClockSet", "ClockValue", "ConfigQuery", "ConfigSet", "ConfigValue", "CycleInit",
+    "CycleInitReport", "DataRequest", "MiniPacketEcho", "MiniPacketReceived", "MiniPacketSend",
+    "ModemError", "ModemMessage", "Revision", "RxData", "RxStarted", "Sentence", "TxData", "TxDataEcho",
+    "TxFinished", "TxStarted", "UnknownSentence", "check_field_count", "decode_field", "decode_named",
+    "encode_values",
+]  # fmt: skip

@@ -16,7 +16,10 @@ point of a smooth criterion and refine it by parabolic interpolation:
 * MUSIC: minimize ``||E_n^H a||^2`` (``P_MU`` is its inverse), one source.
 
 The criteria are smooth trigonometric polynomials in u, so a parabola through the grid
-maximum and its neighbours is accurate to far below the CRB.
+maximum and its neighbours is accurate to far below the CRB. For a Hermitian Q,
+``a^H Q a = s_0 + 2 sum_{k>=1} Re(s_k exp(j k phi))`` with ``phi = 2 pi (d/lambda) u`` and
+``s_k`` the sum of the k-th superdiagonal of Q, so the whole grid costs one real
+``(G, 2(M-1))`` matrix-vector product with a cos/sin table cached per frequency.
 """
 
 from __future__ import annotations
@@ -91,7 +94,7 @@ class BeamEstimate:
 
 class Beamformer:
     """Bartlett / MVDR / MUSIC for an ``n_elements`` ULA of spacing ``spacing_m`` in water
-    of sound speed ``sound_speed_mps``. Steering matrices are cached per frequency."""
+    of sound speed ``sound_speed_mps``. The grid tables are cached per frequency."""
 
     def __init__(self, n_elements: int = 8, spacing_m: float = 0.074, sound_speed_mps: float = 1480.0,
                  grid_points: int = 1024, loading: float = 0.01, cache_size: int = 8) -> None:
@@ -104,8 +107,11 @@ class Beamformer:
         self.loading = loading
         self.u_grid: FloatArray = np.linspace(-1.0, 1.0, grid_points)
         self._du = float(self.u_grid[1] - self.u_grid[0])
-        self._cache: dict[float, ComplexArray] = {}
+        self._cache: dict[float, FloatArray] = {}
         self._cache_size = cache_size
+        rows, cols = np.triu_indices(n_elements)
+        self._upper = (rows, cols)
+        self._lag = cols - rows
 
     def wavelength_m(self, freq_hz: float) -> float:
         if not freq_hz > 0.0:
@@ -114,13 +120,28 @@ class Beamformer:
 
     def grid_steering(self, freq_hz: float) -> ComplexArray:
         """The ``(G, M)`` steering matrix of the scan grid at acoustic frequency ``freq_hz``."""
-        a = self._cache.get(freq_hz)
-        if a is None:
-            a = steering_matrix(self.u_grid, self.n_elements, self.spacing_m, self.wavelength_m(freq_hz))
+        return steering_matrix(self.u_grid, self.n_elements, self.spacing_m, self.wavelength_m(freq_hz))
+
+    def _table(self, freq_hz: float) -> FloatArray:
+        """``[cos(k phi_g) | -sin(k phi_g)]``, k = 1..M-1, on the grid: ``(G, 2(M-1))``."""
+        t = self._cache.get(freq_hz)
+        if t is None:
+            kd = 2.0 * np.pi * self.spacing_m / self.wavelength_m(freq_hz)
+            phase = kd * self.u_grid[:, None] * np.arange(1, self.n_elements)[None, :]
+            t = np.concatenate([np.cos(phase), -np.sin(phase)], axis=1)
             if len(self._cache) >= self._cache_size:
                 self._cache.pop(next(iter(self._cache)))
-            self._cache[freq_hz] = a
-        return a
+            self._cache[freq_hz] = t
+        return t
+
+    def _quadratic(self, q: ComplexArray, freq_hz: float) -> FloatArray:
+        """``Re(a(u)^H q a(u))`` on the grid, for Hermitian ``q`` (module docstring)."""
+        m = self.n_elements
+        vals = q[self._upper]
+        s = np.bincount(self._lag, weights=vals.real, minlength=m) + 1j * np.bincount(
+            self._lag, weights=vals.imag, minlength=m)
+        w = np.concatenate([s[1:].real, s[1:].imag])
+        return s[0].real + 2.0 * (self._table(freq_hz) @ w)
 
     def _form(self, r: ComplexArray, method: Method) -> tuple[ComplexArray, float, FloatArray]:
         """(Q, sign, eigenvalues): the criterion is ``sign * Re(a^H Q a)``, to be maximized."""
@@ -138,15 +159,11 @@ class Beamformer:
             return en @ en.conj().T, -1.0, lam
         raise ValueError(f"method {method!r}, expected one of {METHODS}")
 
-    @staticmethod
-    def _quadratic(a: ComplexArray, q: ComplexArray) -> FloatArray:
-        return np.einsum("gm,mn,gn->g", a.conj(), q, a, optimize=False).real
-
     def spectrum(self, r: npt.ArrayLike, freq_hz: float, method: Method = "bartlett") -> FloatArray:
         """The spatial spectrum on ``u_grid``: ``P_B``, ``P_MV`` or ``P_MU`` (math.md 7.2)."""
         rr = self._check(r)
         q, sign, _ = self._form(rr, method)
-        crit = self._quadratic(self.grid_steering(freq_hz), q)
+        crit = self._quadratic(q, freq_hz)
         if sign > 0:
             return crit
         return 1.0 / np.maximum(crit, np.finfo(float).tiny)
@@ -155,7 +172,7 @@ class Beamformer:
         """Bearing of the strongest source in the ``(M, M)`` covariance ``r`` at ``freq_hz``."""
         rr = self._check(r)
         q, sign, lam = self._form(rr, method)
-        crit = sign * self._quadratic(self.grid_steering(freq_hz), q)
+        crit = sign * self._quadratic(q, freq_hz)
         i = int(np.argmax(crit))
         u = float(self.u_grid[i])
         edge = i == 0 or i == crit.shape[0] - 1

@@ -67,10 +67,14 @@ class Detection:
 def bin_energy(spectra: npt.NDArray[np.complexfloating]) -> FloatArray:
     """``E(f)``: mean of ``|X|^2`` over blocks and elements of ``(B, N, C)`` spectra -> ``(N,)``."""
     x = np.asarray(spectra)
-    if x.ndim != 3:
-        raise ValueError(f"spectra must be (B, N, C), got shape {x.shape}")
-    p = x.real.astype(np.float64) ** 2 + x.imag.astype(np.float64) ** 2
-    return p.mean(axis=(0, 2))
+    if x.ndim != 3 or not np.iscomplexobj(x):
+        raise ValueError(f"spectra must be complex (B, N, C), got {x.dtype} {x.shape}")
+    v: npt.NDArray[np.floating]
+    if x.dtype == np.complex64:
+        v = np.ascontiguousarray(x).view(np.float32)
+    else:
+        v = np.ascontiguousarray(x, dtype=np.complex128).view(np.float64)
+    return np.einsum("bnk,bnk->n", v, v).astype(np.float64) / (x.shape[0] * x.shape[2])
 
 
 @lru_cache(maxsize=16)
@@ -102,11 +106,15 @@ def detect(spectra: npt.NDArray[np.complexfloating], config: DetectorConfig,
     """Energy detector with CA-CFAR on ``(B, N, C)`` spectra; ``tested`` (``(N,)`` bool)
     restricts the bins that may declare a detection (all by default)."""
     x = np.asarray(spectra)
-    energy = bin_energy(x)
+    return detect_energy(bin_energy(x), x.shape[0] * x.shape[2], config, tested)
+
+
+def detect_energy(energy: FloatArray, looks: int, config: DetectorConfig,
+                  tested: npt.NDArray[np.bool_] | None = None) -> Detection:
+    """``detect`` from a precomputed ``E(f)`` averaged over ``looks`` = M K values per bin
+    (lets a caller combine the energies of consecutive decisions)."""
     noise = cfar_noise(energy, config.guard_bins, config.reference_bins)
-    tiny = np.finfo(np.float64).tiny
-    statistic = energy / np.maximum(noise, tiny)
-    looks = x.shape[0] * x.shape[2]
+    statistic = energy / np.maximum(noise, np.finfo(np.float64).tiny)
     eta = gamma_threshold(looks, config.pfa)
     masked = statistic if tested is None else np.where(tested, statistic, -np.inf)
     best = int(np.argmax(masked))

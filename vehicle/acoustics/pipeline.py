@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from vehicle.acoustics.beamformer import METHODS, Beamformer, Method, bearing_variance_rad2
-from vehicle.acoustics.detector import DetectorConfig, Persistence, detect
+from vehicle.acoustics.detector import DetectorConfig, Persistence, bin_energy, detect_energy
 from vehicle.acoustics.spectral import (
     WINDOWS,
     Window,
@@ -121,6 +121,7 @@ class BearingPipeline:
         self._key: tuple[int, int, float, float] | None = None
         self._raw: npt.NDArray[np.complex64] = np.zeros((0, 0, 0), np.complex64)
         self._spec: npt.NDArray[np.complex64] = np.zeros((0, 0, 0), np.complex64)
+        self._energy: npt.NDArray[np.float64] = np.zeros((0, 0))  # E(f) of each decision in the ring
         self._times = np.zeros(cfg.snapshots)
         self._count = self._new = self._since_bearing = 0
         self._tested: npt.NDArray[np.bool_] = np.ones(0, bool)
@@ -168,7 +169,9 @@ class BearingPipeline:
         stop = start + self._new
         self._spec[start:stop] = block_spectra(self._raw[start:stop], self._window)
         self._new = 0
-        decision = detect(self._spec[start:stop], self._det, self._tested)
+        energy = self._energy[start // cfg.detect_blocks]
+        energy[:] = bin_energy(self._spec[start:stop])
+        decision = detect_energy(energy, cfg.detect_blocks * cfg.elements, self._det, self._tested)
         c["decisions"] += 1
         c["detections"] += decision.detected
         self.persistence.update(decision.detected)
@@ -184,6 +187,7 @@ class BearingPipeline:
         self._key = key
         self._raw = np.zeros((k, n, m), np.complex64)
         self._spec = np.zeros((k, n, m), np.complex64)
+        self._energy = np.zeros((k // self.config.detect_blocks, n))
         self._tested = band_mask(n, rate, lo, self.config.band_hz())
         self._count = self._new = self._since_bearing = 0
         self.persistence.reset()
@@ -191,7 +195,8 @@ class BearingPipeline:
     def _bearing(self, rate_hz: float, lo_hz: float) -> BearingResult | None:
         cfg = self.config
         n = self._raw.shape[1]
-        overall = detect(self._spec, self._det, self._tested)
+        looks = cfg.snapshots * cfg.elements
+        overall = detect_energy(self._energy.mean(axis=0), looks, self._det, self._tested)
         freq_hz = lo_hz + float(baseband_frequencies_hz(n, rate_hz)[overall.best_bin])
         if not freq_hz > 0.0:
             self._counters["no_frequency"] += 1

@@ -56,12 +56,16 @@ class TrackerConfig:
     initial_cross_std_m: float = param(10.0, unit="m", lo=0.1, hi=10000.0, help="cross-range std at the first bearing")
     process_noise_m2_per_s: float = param(0.02, unit="m2/s", lo=0.0, hi=100.0,
                                           help="random-walk drift of the source per axis")
-    resolve_llr: float = param(6.9, lo=0.5, hi=100.0,
+    resolve_llr: float = param(12.0, lo=0.5, hi=1000.0,
                                help="log-likelihood ratio that resolves the port/starboard ambiguity")
-    min_updates_to_resolve: int = param(5, lo=1, hi=1000, help="bearings before the ambiguity may be resolved")
+    min_updates_to_resolve: int = param(10, lo=1, hi=1000, help="bearings before the ambiguity may be resolved")
+    resolve_min_turn_rad: float = param(30.0 * DEG, unit="rad", lo=0.0, hi=math.pi,
+                                        help="heading change since the first bearing needed to resolve it by turns")
     fusion_gate_sigma: float = param(3.0, lo=0.5, hi=100.0, help="teammate estimates farther than this are dropped")
     gate_reset_count: int = param(10, lo=1, hi=10000,
                                   help="after this many gated bearings in a row the covariance is inflated")
+    restart_after_resets: int = param(3, lo=1, hi=1000,
+                                      help="covariance inflations after which the tracker starts over")
     adopt_nll_margin: float = param(10.0, lo=0.0, hi=1e6,
                                     help="a gated-out teammate estimate that explains the own recent bearings "
                                          "better by this much negative log-likelihood replaces the own")
@@ -77,11 +81,14 @@ class ControlConfig:
     prior_std_m: float = param(30.0, unit="m", lo=0.1, hi=1e5, help="fixed prior on the source in J")
     standoff_m: float = param(50.0, unit="m", lo=0.0, hi=10000.0, help="standoff radius around the source")
     standoff_weight: float = param(20.0, lo=0.0, hi=1e6, help="weight of the standoff term")
-    standoff_margin_m: float = param(6.0, unit="m", lo=0.0, hi=1000.0,
+    standoff_margin_m: float = param(8.0, unit="m", lo=0.0, hi=1000.0,
                                      help="the standoff term starts this far outside standoff_m")
     standoff_uncertainty_sigmas: float = param(2.0, lo=0.0, hi=10.0,
                                                help="the standoff grows by this many std of the source estimate")
     standoff_uncertainty_max_m: float = param(25.0, unit="m", lo=0.0, hi=1000.0, help="... by at most this much")
+    circulation_weight: float = param(1.0, lo=0.0, hi=1e3,
+                                      help="keeps the source to starboard so all vehicles circle the same way "
+                                           "(0: the paper's cost; see vehicle/control/objective.py)")
     min_heading_curvature: float = param(0.3, lo=1e-6, hi=1e6,
                                          help="kappa_0: floor of the heading curvature in the turn law")
     speed_min_mps: float = param(0.8, unit="m/s", lo=0.0, hi=5.0, help="v_min")
@@ -89,10 +96,12 @@ class ControlConfig:
     speed_nominal_mps: float = param(1.15, unit="m/s", lo=0.0, hi=5.0, help="speed when the gradient is zero")
     yaw_rate_max_rad_s: float = param(6.0 * DEG, unit="rad/s", lo=0.001, hi=2.0, help="turn-rate limit")
     speed_gain: float = param(8.0, lo=0.0, hi=1e4, help="Gamma for speed: m/s per unit of d(cost)/d(along-track m)")
+    lookahead_range_fraction: float = param(0.2, lo=0.0, hi=2.0,
+                                            help="the lookahead distance is at least this fraction of the range")
     heading_time_constant_s: float = param(4.0, unit="s", lo=0.5, hi=600.0,
                                            help="tau_psi: time to close the heading step -G/curvature")
     max_heading_step_rad: float = param(1.5, unit="rad", lo=0.01, hi=math.pi, help="largest heading step per period")
-    lookahead_s: float = param(6.0, unit="s", lo=0.0, hi=600.0, help="one-step lookahead of the heading gradient")
+    lookahead_s: float = param(9.0, unit="s", lo=0.0, hi=600.0, help="one-step lookahead of the heading gradient")
 
     def validate(self) -> tuple[str, str, Any] | None:
         if self.speed_min_mps > self.speed_max_mps:

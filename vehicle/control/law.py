@@ -5,7 +5,8 @@ onto a unicycle. With ``g_p`` the cost gradient with respect to a vehicle's posi
 ``g_psi`` with respect to its heading (math.md 3.1, ``vehicle.control.objective``):
 
     v     = clip(v_nom - Gamma_v g_p . e_a, v_min, v_max)
-    G     = g_psi + T_la v g_p . e_a'                       (d/dpsi of J(q + T_la v e_a(psi), psi))
+    G     = g_psi + L g_p . e_a'                            (d/dpsi of J(q + L e_a(psi), psi))
+    L     = max(T_la v, f_la r)                             (lookahead distance, r: range to x_hat)
     omega = clip(-G / (kappa_psi tau_psi), -omega_max, omega_max)
 
 ``e_a = [cos psi, sin psi]``, ``e_a' = [-sin psi, cos psi]``. Speed descends the along-track
@@ -17,7 +18,7 @@ term is steep near the standoff radius and J's own gradient is faint far away, a
 fixed Gamma would chatter in the first case and stall in the second. Where the cost is
 not convex in heading (``kappa_psi <= 0``, e.g. heading straight away from the source)
 the curvature is floored at half of what the lookahead term alone can contribute
-(``T_la v |g_p| / 2``) plus ``kappa_0``, which turns the vehicle smoothly downhill.
+(``L |g_p| / 2``) plus ``kappa_0``, which turns the vehicle smoothly downhill.
 
 The standoff term of the cost starts ``standoff_margin_m`` outside the configured
 standoff radius (plus a bounded multiple of the estimate's uncertainty) and is soft:
@@ -59,11 +60,13 @@ class GradientLaw:
         self.objective = ObjectiveSettings(
             noise=noise, variance_info=cfg.variance_info,  # type: ignore[arg-type]
             prior_std_m=cfg.prior_std_m, standoff_m=cfg.standoff_m, standoff_weight=cfg.standoff_weight,
+            circulation_weight=cfg.circulation_weight,
         )
 
-    def _lookahead_derivative(self, g: tuple[float, float, float], psi: float, v: float) -> float:
+    @staticmethod
+    def _lookahead_derivative(g: tuple[float, float, float], psi: float, ahead_m: float) -> float:
         across = -g[0] * math.sin(psi) + g[1] * math.cos(psi)
-        return g[2] + self.cfg.lookahead_s * v * across
+        return g[2] + ahead_m * across
 
     def commands(self, source_n: float, source_e: float, source_std_m: float,
                  team: list[State]) -> tuple[list[CommandPair], ObjectiveResult]:
@@ -79,14 +82,17 @@ class GradientLaw:
             v_la = max(s[3], c.speed_min_mps)
             along = g[0] * math.cos(psi) + g[1] * math.sin(psi)
             speed = min(c.speed_max_mps, max(c.speed_min_mps, c.speed_nominal_mps - c.speed_gain * along))
-            G = self._lookahead_derivative(g, psi, v_la)
+            # lookahead distance: T_la v, but at least a fraction of the range to the source,
+            # so that far from the source (where J's gradient is faint) the vehicles still close in
+            ahead = max(c.lookahead_s * v_la, c.lookahead_range_fraction * math.hypot(source_n - s[0], source_e - s[1]))
+            G = self._lookahead_derivative(g, psi, ahead)
             shifted = list(poses)
             shifted[i] = (s[0], s[1], psi + HEADING_FD_RAD)
             g2 = evaluate(source_n, source_e, shifted, objective).grads[i]
-            curvature = (self._lookahead_derivative(g2, psi + HEADING_FD_RAD, v_la) - G) / HEADING_FD_RAD
+            curvature = (self._lookahead_derivative(g2, psi + HEADING_FD_RAD, ahead) - G) / HEADING_FD_RAD
             # floor: half the curvature the lookahead term alone can have, so a saddle or a
             # maximum in heading gives a bounded, smooth turn instead of a bang-bang one
-            floor = 0.5 * c.lookahead_s * v_la * math.hypot(g[0], g[1]) + c.min_heading_curvature
+            floor = 0.5 * ahead * math.hypot(g[0], g[1]) + c.min_heading_curvature
             step = -G / max(curvature, floor)
             step = max(-c.max_heading_step_rad, min(c.max_heading_step_rad, step))
             rate = max(-c.yaw_rate_max_rad_s, min(c.yaw_rate_max_rad_s, step / c.heading_time_constant_s))

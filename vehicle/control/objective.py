@@ -12,6 +12,14 @@ variance-information vector ``m`` chosen by ``variance_info`` (math.md 3.3):
 J alone pulls the vehicles onto the source (math.md 3.2), so the cost also has an explicit
 standoff term ``c_s sum_i max(0, (R - r_i)/R)^2``.
 
+J is the same for a vehicle circling clockwise or counter-clockwise (broadside either way).
+Two vehicles circling in opposite directions cannot hold a separation: they pass each
+other and the separation cycles. An optional circulation term
+``c_c sum_i (1 - sin gamma_i)/2`` (``gamma`` the relative bearing of the source, positive to
+starboard) makes every vehicle keep the source on its starboard side, i.e. all circle
+clockwise; with ``c_c/2`` above J's heading curvature at broadside the port-side circle
+is no longer a minimum. ``c_c = 0`` is the paper's cost.
+
 The gradient is with respect to every vehicle's north, east and heading, so the same
 function serves the centralized law each vehicle evaluates on its copies (paper eq. 6).
 """
@@ -33,18 +41,20 @@ class ObjectiveSettings:
     variance_info: VarianceInfo = "radial"
     prior_std_m: float = 50.0
     standoff_m: float = 50.0
-    standoff_weight: float = 100.0
+    standoff_weight: float = 20.0
+    circulation_weight: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
 class ObjectiveResult:
     ln_j: float
     standoff_cost: float
+    circulation_cost: float
     grads: list[tuple[float, float, float]]  # per vehicle: d(cost)/d(north, east, heading)
 
     @property
     def cost(self) -> float:
-        return self.ln_j + self.standoff_cost
+        return self.ln_j + self.standoff_cost + self.circulation_cost
 
 
 def _sensor_terms(x_n: float, x_e: float, q_n: float, q_e: float, psi: float, st: ObjectiveSettings):
@@ -128,8 +138,10 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
     ln_j = -math.log(det)
     R = st.standoff_m
     standoff = 0.0
+    circulation = 0.0
+    cc = 0.5 * st.circulation_weight
     grads: list[tuple[float, float, float]] = []
-    for (_U, a, m, sigma, derivs, r), (q_n, q_e, _psi) in zip(terms, poses):
+    for (_U, a, m, sigma, derivs, r), (q_n, q_e, psi) in zip(terms, poses):
         aWa = a[0] * (w11 * a[0] + w12 * a[1]) + a[1] * (w12 * a[0] + w22 * a[1])
         Wa = (w11 * a[0] + w12 * a[1], w12 * a[0] + w22 * a[1])
         Wm = (w11 * m[0] + w12 * m[1], w12 * m[0] + w22 * m[1])
@@ -145,8 +157,17 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
             l_n, l_e = (x_n - q_n) / r, (x_e - q_e) / r
             g[0] += k * l_n
             g[1] += k * l_e
+        if cc > 0.0:
+            l_n, l_e = (x_n - q_n) / r, (x_e - q_e) / r
+            gamma = math.atan2(l_e, l_n) - psi
+            circulation += cc * (1.0 - math.sin(gamma))
+            cg = cc * math.cos(gamma)
+            # d gamma/d q = -n/r with n = [-l_E, l_N]; d gamma/d psi = -1
+            g[0] += cg * (-l_e) / r
+            g[1] += cg * l_n / r
+            g[2] += cg
         grads.append((g[0], g[1], g[2]))
-    return ObjectiveResult(ln_j, standoff, grads)
+    return ObjectiveResult(ln_j, standoff, circulation, grads)
 
 
 def information(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings,

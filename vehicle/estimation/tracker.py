@@ -20,6 +20,7 @@ from vehicle.estimation import smallmat as sm
 from vehicle.estimation.bearing_model import NoiseModel
 from vehicle.estimation.gekf import GekfSettings, UpdateResult, negative_log_likelihood, update
 from vehicle.estimation.source_model import RandomWalkSource
+from vehicle.geometry import wrap_pi
 
 
 @dataclass
@@ -71,6 +72,10 @@ class MirrorTracker:
     updates: int = 0
     gated_in_a_row: int = 0
     covariance_resets: int = 0
+    resets_since_start: int = 0
+    restarts: int = 0
+    psi_start: float = 0.0
+    turn_span_rad: float = 0.0
     adoptions: int = 0
     memory: deque[StoredBearing] = field(default_factory=deque)
 
@@ -101,9 +106,9 @@ class MirrorTracker:
                 hyp.x, hyp.P = self.source.predict(hyp.x, hyp.P, dt)
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
 
-    def start(self, t_s: float, h: float, q_n: float, q_e: float, psi: float) -> None:
+    def start(self, t_s: float, h: float, q_n: float, q_e: float, psi: float, range_m: float | None = None) -> None:
         """Two mirror hypotheses from the first usable bearing (math.md 2.2)."""
-        r0 = self.cfg.initial_range_m
+        r0 = self.cfg.initial_range_m if range_m is None else range_m
         sr, sc = self.cfg.initial_range_std_m, self.cfg.initial_cross_std_m
         self.hypotheses = []
         for side in (1, -1):
@@ -115,6 +120,11 @@ class MirrorTracker:
                  [(sr * sr - sc * sc) * ln * le, sr * sr * le * le + sc * sc * ln * ln]]
             self.hypotheses.append(Hypothesis(side, x, P))
         self.t_s = t_s
+        self.psi_start = psi
+        self.turn_span_rad = 0.0
+        self.resets_since_start = 0
+        self.resolved_side = 0
+        self.resolved_how = ""
 
     def update(self, t_s: float, z: float, g_measured: float, q_n: float, q_e: float, psi: float) -> str:
         """One bearing. Returns "ok" or the reason it was rejected."""
@@ -133,6 +143,8 @@ class MirrorTracker:
                 accepted += 1
             elif reason == "ok":
                 reason = res.reason
+        if accepted:
+            self.turn_span_rad = max(self.turn_span_rad, abs(wrap_pi(psi - self.psi_start)))
         self.memory.append(StoredBearing(z, g_measured, q_n, q_e, psi))
         while len(self.memory) > self.cfg.bearing_memory:
             self.memory.popleft()
@@ -145,6 +157,14 @@ class MirrorTracker:
             if reason == "gate":
                 self.gated_in_a_row += 1
                 if self.gated_in_a_row >= self.cfg.gate_reset_count:
+                    if self.resets_since_start >= self.cfg.restart_after_resets:
+                        # the estimate stays inconsistent with the bearings after repeated
+                        # widening (a wrong side, a wrong range): start over from this bearing
+                        best = self.best()
+                        r = math.hypot(best.x[0] - q_n, best.x[1] - q_e) if best else self.cfg.initial_range_m
+                        self.start(t_s, z, q_n, q_e, psi, r)
+                        self.restarts += 1
+                        return "restart"
                     self._inflate(q_n, q_e)
         return reason
 
@@ -157,6 +177,7 @@ class MirrorTracker:
             hyp.P = [[hyp.P[0][0] + add, hyp.P[0][1]], [hyp.P[1][0], hyp.P[1][1] + add]]
         self.gated_in_a_row = 0
         self.covariance_resets += 1
+        self.resets_since_start += 1
 
     def memory_nll(self, x: list[float]) -> float:
         """Negative log-likelihood of the recent own bearings at source position x."""
@@ -167,6 +188,8 @@ class MirrorTracker:
             return False
         if min(h.updates for h in self.hypotheses) < self.cfg.min_updates_to_resolve:
             return False
+        if self.turn_span_rad < self.cfg.resolve_min_turn_rad:
+            return False  # without a turn the mirror images predict the same bearings
         if self.llr() < self.cfg.resolve_llr:
             return False
         self._keep(self.best(), "own_turns")  # type: ignore[arg-type]

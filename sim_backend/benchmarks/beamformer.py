@@ -1,0 +1,192 @@
+"""``cotrack benchmark beamformer``: bearing accuracy against the stochastic CRB and the
+processing cost of the towed-array signal chain (issue 3, math.md 6.1 and 7).
+
+Accuracy: for each method (Bartlett, MVDR, MUSIC), SNR and true bearing, ``trials``
+Monte Carlo runs of one bearing each. A tone at 10 kHz (d = lambda/2) from bearing h is
+synthesized at baseband (LO 9 kHz, 8 kS/s complex), quantized to int16 TWA1 datagrams by
+the real encoder, decoded, reassembled into 64-sample blocks and fed to the real
+``BearingPipeline`` (Hann FFT per block, snapshot = the tonal's bin of each block,
+``snapshots`` = K blocks). The SNR is per element per snapshot, i.e. in the FFT bin
+(the per-sample SNR is ``tone_gain_db`` = 16.3 dB lower), which is the SNR of the CRB.
+The table gives RMSE(h) / sqrt(CRB_sto(h)); the bound only holds above the threshold
+``M K SNR ~ 10-20`` (math.md 6.1).
+
+Cost: a stream at the default data rate (8 channels x 8 kS/s complex, int16 datagrams
+and analysis blocks of 256 samples, K = 64, a decision every 16 blocks) through decode,
+reassembly and the pipeline, timed with ``time.perf_counter``: a host-domain
+measurement, and the only reason this module imports ``time``.
+"""
+
+from __future__ import annotations
+
+import math
+import time  # host-domain timing of the cost table only (design.md, Time)
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drivers.hydrophone_array.protocol import decode_datagram
+from drivers.hydrophone_array.reassembly import AnalysisBlock, Reassembler
+from sim_backend.devices.hydrophone_array.signal import (
+    ArrayGeometry,
+    SignalScene,
+    pack_datagrams,
+    plane_wave_delays_s,
+    synthesize,
+)
+from vehicle.acoustics.beamformer import METHODS, crb_stochastic_rad2
+from vehicle.acoustics.pipeline import BearingPipeline, PipelineConfig
+from vehicle.acoustics.spectral import tone_gain_db
+
+SNRS_DB = (-20.0, -15.0, -10.0, -5.0, 0.0, 10.0)
+BEARINGS_DEG = (0.0, 30.0, 60.0)
+TARGET_RATIO = 1.2
+TARGET_REALTIME = 500.0
+
+
+@dataclass(frozen=True, slots=True)
+class Setup:
+    """The simulated array and signal (defaults of the probe: d = 0.074 m, c = 1480 m/s)."""
+
+    geometry: ArrayGeometry = field(default_factory=ArrayGeometry)
+    tone_hz: float = 10_000.0
+    lo_hz: float = 9_000.0
+    rate_hz: int = 8_000
+    noise_rms_fs: float = 0.01
+    t0_ns: int = 1_700_000_000 * 1_000_000_000
+
+    @property
+    def wavelength_m(self) -> float:
+        return self.geometry.sound_speed_mps / self.tone_hz
+
+
+def _blocks(setup: Setup, h_rad: float, snr_sample_db: float, n_samples: int, block: int, datagram: int,
+            rng: np.random.Generator) -> list[AnalysisBlock]:
+    """Synthesize -> int16 datagrams -> decode -> reassemble."""
+    scene = SignalScene(tone_hz=setup.tone_hz, lo_hz=setup.lo_hz, rate_hz=setup.rate_hz, snr_db=snr_sample_db,
+                        noise_rms_fs=setup.noise_rms_fs, phase_rad=float(rng.uniform(0.0, 2.0 * math.pi)))
+    iq = synthesize(scene, plane_wave_delays_s(h_rad, setup.geometry), n_samples, rng).iq
+    raw = pack_datagrams(iq, rate_hz=setup.rate_hz, lo_hz=setup.lo_hz, t0_ns=setup.t0_ns,
+                         samples_per_datagram=datagram)
+    reasm = Reassembler(block_samples=block)
+    return [b for d in raw for b in reasm.feed(decode_datagram(d))]
+
+
+def accuracy_table(trials: int, snapshots: int, seed: int, setup: Setup | None = None) -> str:
+    """RMSE / sqrt(CRB_sto) and detection rate per method, SNR and bearing. The tonal's
+    frequency is known (the band searched is its FFT bin), as when tracking a known source."""
+    setup = setup or Setup()
+    block = 64
+    detect_blocks = math.gcd(snapshots, 16)
+    m = setup.geometry.elements
+    half_bin = 0.5 * setup.rate_hz / block
+    configs = {meth: PipelineConfig(method=meth, snapshots=snapshots, hop_blocks=snapshots,
+                                    detect_blocks=detect_blocks, spacing_m=setup.geometry.spacing_m,
+                                    sound_speed_mps=setup.geometry.sound_speed_mps, elements=m,
+                                    band_min_hz=setup.tone_hz - half_bin,
+                                    band_max_hz=setup.tone_hz + half_bin)
+               for meth in METHODS}
+    gain_db = tone_gain_db(block, "hann")
+    rng = np.random.default_rng(seed)
+    head = f"{'SNR dB':>6} {'MKSNR':>7} {'h deg':>5} | " + " | ".join(f"{x:>15}" for x in METHODS) + " | note"
+    lines = [
+        f"RMSE / sqrt(CRB_sto), {trials} trials, K = {snapshots} snapshots (FFT bins of {block}-sample Hann"
+        f" blocks), M = {m}, d/lambda = {setup.geometry.spacing_m / setup.wavelength_m:.3f};",
+        "(Pd) = fraction of bearings flagged detected (M-of-N); SNR per element per snapshot",
+        head, "-" * len(head),
+    ]
+    worst_above = 0.0
+    for snr_db in SNRS_DB:
+        snr = 10.0 ** (snr_db / 10.0)
+        mksnr = m * snapshots * snr
+        for h_deg in BEARINGS_DEG:
+            h = math.radians(h_deg)
+            err = {meth: np.empty(trials) for meth in METHODS}
+            det = dict.fromkeys(METHODS, 0)
+            for t in range(trials):
+                blocks = _blocks(setup, h, snr_db - gain_db, snapshots * block, block, 256, rng)
+                for meth in METHODS:
+                    pipe = BearingPipeline(configs[meth])
+                    res = [pipe.process(b.iq, b.rate_hz, b.lo_hz, b.t_s) for b in blocks][-1]
+                    assert res is not None
+                    err[meth][t] = res.h_rad - h
+                    det[meth] += res.detected
+            crb = crb_stochastic_rad2(h, snr, snapshots, m, setup.geometry.spacing_m, setup.wavelength_m)
+            ratios = {meth: math.sqrt(float(np.mean(err[meth] ** 2)) / crb) for meth in METHODS}
+            above = mksnr >= 20.0
+            if above:
+                worst_above = max(worst_above, *ratios.values())
+            cells = " | ".join(f"{ratios[x]:6.3f} ({det[x] / trials:4.2f})" for x in METHODS)
+            note = "above threshold" if above else "BELOW threshold (outliers; CRB not attainable)"
+            lines.append(f"{snr_db:6.1f} {mksnr:7.1f} {h_deg:5.0f} | {cells} | {note}")
+    thr_lo = 10.0 * math.log10(10.0 / (m * snapshots))
+    thr_hi = 10.0 * math.log10(20.0 / (m * snapshots))
+    verdict = "PASS" if worst_above <= TARGET_RATIO else "FAIL"
+    lines.append(f"threshold: M K SNR ~ 10-20, i.e. SNR ~ {thr_lo:.1f} to {thr_hi:.1f} dB per element per"
+                 f" snapshot at K = {snapshots}")
+    lines.append(f"worst ratio above threshold: {worst_above:.3f} (target <= {TARGET_RATIO}): {verdict}")
+    return "\n".join(lines)
+
+
+def cost_table(seed: int, duration_s: float = 64.0, repeats: int = 3, setup: Setup | None = None) -> str:
+    """Real-time factor of decode, reassembly and detector + beamformer at the default rate."""
+    setup = setup or Setup()
+    block = 256
+    rng = np.random.default_rng(seed + 1)
+    n = int(duration_s * setup.rate_hz) // block * block
+    scene = SignalScene(tone_hz=setup.tone_hz, lo_hz=setup.lo_hz, rate_hz=setup.rate_hz, snr_db=-15.0,
+                        noise_rms_fs=setup.noise_rms_fs)
+    iq = synthesize(scene, plane_wave_delays_s(math.radians(30.0), setup.geometry), n, rng).iq
+    raw = pack_datagrams(iq, rate_hz=setup.rate_hz, lo_hz=setup.lo_hz, t0_ns=setup.t0_ns,
+                         samples_per_datagram=block)
+    data_s = n / setup.rate_hz
+    best: dict[str, float] = {}
+
+    def keep(name: str, seconds: float) -> None:
+        best[name] = min(best.get(name, math.inf), seconds)
+
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        decoded = [decode_datagram(d) for d in raw]
+        keep("decode", time.perf_counter() - t0)
+        reasm = Reassembler(block_samples=block)
+        t0 = time.perf_counter()
+        blocks = [b for d in decoded for b in reasm.feed(d)]
+        keep("reassembly", time.perf_counter() - t0)
+        for meth in METHODS:
+            pipe = BearingPipeline(PipelineConfig(method=meth))
+            t0 = time.perf_counter()
+            for b in blocks:
+                pipe.process(b.iq, b.rate_hz, b.lo_hz, b.t_s)
+            keep(meth, time.perf_counter() - t0)
+    per = len(raw)
+    head = f"{'stage':<34} {'us/datagram':>11} {'x real time':>12}"
+    lines = [
+        f"processing cost, one core: {setup.geometry.elements} ch x {setup.rate_hz} S/s complex,"
+        f" {block}-sample int16 datagrams and blocks, K = 64, {data_s:.0f} s of data, best of {repeats}",
+        head, "-" * len(head),
+    ]
+
+    def row(name: str, seconds: float) -> str:
+        return f"{name:<34} {seconds / per * 1e6:11.1f} {data_s / seconds:12.0f}"
+
+    lines += [row("decode", best["decode"]), row("reassembly", best["reassembly"])]
+    worst = math.inf
+    for meth in METHODS:
+        lines.append(row(f"detector + {meth}", best[meth]))
+    for meth in METHODS:
+        total = best["decode"] + best["reassembly"] + best[meth]
+        worst = min(worst, data_s / total)
+        lines.append(row(f"total: decode + reasm + {meth}", total))
+    verdict = "PASS" if worst >= TARGET_REALTIME else "FAIL"
+    lines.append(f"slowest total: {worst:.0f} x real time (target >= {TARGET_REALTIME:.0f} x): {verdict}")
+    return "\n".join(lines)
+
+
+def run(trials: int = 300, snapshots: int = 64, seed: int = 1) -> str:
+    """Both tables as printable text."""
+    return accuracy_table(trials, snapshots, seed) + "\n\n" + cost_table(seed)
+
+
+if __name__ == "__main__":
+    print(run())
