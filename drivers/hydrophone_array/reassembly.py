@@ -57,10 +57,11 @@ class Reassembler:
       of at most ``reorder_depth`` datagrams; when the buffer overflows, or a datagram is
       more than ``reorder_depth`` ahead, the missing ones are declared lost (``gaps``,
       ``lost_datagrams``).
-    * Duplicates (already delivered or already waiting) are dropped; a datagram whose slot
-      was given up is dropped as ``late``.
-    * A jump of more than ``resync_after`` sequence numbers either way (array reboot)
-      restarts the stream (``seq_restarts``). The u32 sequence wraps modulo 2^32.
+    * Duplicates (already waiting, or delivered with the same time stamp) are dropped; a
+      datagram whose slot was given up is dropped as ``late``.
+    * A jump of more than ``resync_after`` sequence numbers either way, or a delivered
+      number coming back with another time stamp (array reboot), restarts the stream
+      (``seq_restarts``). The u32 sequence wraps modulo 2^32.
     * Gaps, channel-count / rate / LO / gain changes and time-stamp jumps (more than
       ``time_tolerance_samples`` sample periods off the running sample clock) reset the
       analysis window: the partial block is discarded, never smeared across the break.
@@ -82,11 +83,23 @@ class Reassembler:
     def counters(self) -> dict[str, int]:
         return dict(self._counters)
 
+    @property
+    def waiting(self) -> int:
+        """Datagrams held in the reorder buffer, waiting for a missing one."""
+        return len(self._pending)
+
+    def flush(self) -> list[AnalysisBlock]:
+        """Give up on the missing datagrams now (e.g. the stream went stale): what waits is
+        delivered in order after a gap (which discards the partial window)."""
+        out: list[AnalysisBlock] = []
+        self._give_up(out, everything=True)
+        return out
+
     def reset(self) -> None:
         """Forget the stream (sequence, parameters, window); counters are kept."""
         self._expected: int | None = None
         self._pending: dict[int, ArrayDatagram] = {}
-        self._recent: dict[int, None] = {}  # insertion-ordered set of delivered sequence numbers
+        self._recent: dict[int, int] = {}  # delivered sequence number -> its t_ns, oldest first
         self._params: tuple[int, int, float, int, float] | None = None
         self._window: npt.NDArray[np.complex64] | None = None
         self._drop_window()
@@ -107,7 +120,7 @@ class Reassembler:
         self._drop_window()
 
     def _ahead(self, seq: int) -> int:
-        """Signed distance of ``seq`` from the next expected number, in (-2^31, 2^31]."""
+        """Signed distance of ``seq`` from the next expected number, in [-2^31, 2^31)."""
         assert self._expected is not None
         return (seq - self._expected + (1 << 31)) % SEQ_MODULUS - (1 << 31)
 
@@ -119,10 +132,12 @@ class Reassembler:
         if self._expected is None:
             self._expected = d.seq
         ahead = self._ahead(d.seq)
-        if d.seq in self._pending or (ahead < 0 and d.seq in self._recent):
+        seen_t_ns = self._recent.get(d.seq) if ahead < 0 else None
+        if d.seq in self._pending or (seen_t_ns is not None and seen_t_ns == d.t_ns):
             c["duplicates"] += 1
             return out
-        if ahead < -self.resync_after or ahead > self.resync_after:
+        # far off, or a delivered number with another time stamp: the array restarted
+        if ahead < -self.resync_after or ahead > self.resync_after or seen_t_ns is not None:
             self._give_up(out, everything=True)
             c["seq_restarts"] += 1
             self._expected = d.seq
@@ -141,7 +156,7 @@ class Reassembler:
             assert self._expected is not None
             d = self._pending.pop(self._expected, None)
             if d is not None:
-                self._remember(d.seq)
+                self._remember(d)
                 self._expected = (d.seq + 1) % SEQ_MODULUS
                 self._accept(d, out)
                 continue
@@ -161,14 +176,15 @@ class Reassembler:
             self._expected = (self._expected + lost) % SEQ_MODULUS
             self._reset_window()
             while (d := self._pending.pop(self._expected, None)) is not None:
-                self._remember(d.seq)
+                self._remember(d)
                 self._expected = (d.seq + 1) % SEQ_MODULUS
                 self._accept(d, out)
             if not everything:
                 return
 
-    def _remember(self, seq: int) -> None:
-        self._recent[seq] = None
+    def _remember(self, d: ArrayDatagram) -> None:
+        self._recent.pop(d.seq, None)
+        self._recent[d.seq] = d.t_ns
         if len(self._recent) > self._history:
             del self._recent[next(iter(self._recent))]
 

@@ -117,7 +117,8 @@ def split_sentence(line: str | bytes, *, require_checksum: bool = False) -> RawS
     unless ``require_checksum`` is set. Note that a line cut short before its ``*`` looks exactly
     like one sent without a checksum; a driver that cannot tolerate that should require one.
 
-    Raises :class:`NonAsciiError`, :class:`FramingError` or :class:`ChecksumError`.
+    Raises :class:`NonAsciiError`, :class:`FramingError` or :class:`ChecksumError` (also for
+    the 8-digit CRC-32 variant acomms half-supports, §1, which is not accepted here).
     """
     raw = line.encode("utf-8", "replace") if isinstance(line, str) else bytes(line)
     data = raw.strip(b" \t\r\n")

@@ -269,9 +269,10 @@ class CycleStats(Sentence):
     def to_fields(self) -> list[str]:
         v, v8_set = self.version, any(getattr(self, n) is not None for n, _ in _CST_V8)
         no_extra = not self.extra_fields
-        fits = {0: no_extra and self.toa_date is None, 6: no_extra, 7: True, 8: True}
+        # an MM1 mode >= 6 would read back as a version number (real modes are 0-2)
+        fits = {0: no_extra and self.toa_date is None and self.mode < 6, 6: no_extra, 7: True, 8: True}
         if not fits.get(v, False) or (v and self.toa_date is None) or (v8_set and v != 8):
-            raise nmea.EncodeError(f"CACST version {v}: toa_date, extra_fields or v8 fields do not fit")
+            raise nmea.EncodeError(f"CACST version {v}: mode, toa_date, extra or v8 fields do not fit")
         head: list[Any]
         codecs: list[FieldCodec[Any]]
         if v == 0:

@@ -212,7 +212,7 @@ class Revision(Sentence):
 class ModemError(Sentence):
     """``$CAERR,hhmmss,MODULE,NUMBER[,MESSAGE]``: module ``NMEA`` = bad or unknown command
     (goby); ``DATA_TIMEOUT,<frame#>`` has no message (acomms) (§2 **[S]**). A message holding
-    commas is rejoined."""
+    commas is rejoined; an empty one reads as ``None``."""
 
     SENTENCE_ID = "CAERR"
     LAYOUT = (HHMMSS, NAME, INT, optional(TEXT))

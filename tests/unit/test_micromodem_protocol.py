@@ -48,8 +48,9 @@ CST_V8 = dataclasses.replace(
     CST_V6, version=8, sequence_number=17, data_rate=1, num_data_frames=3, num_bad_data_frames=1
 )
 XST_V0_BODY = "CAXST,20240501,123456.2500,3,0,20,5000,25000,0,1,2,0,1,1,1,32"
-XST_V0 = p.TxStats(0, dt.date(2024, 5, 1), T_123456 + 0.25, 3, 0, 20, 5000, 25000, 0, 1, 2, False, 1, 1, 1, 32)
-XST_V6 = p.TxStats(6, dt.date(2024, 5, 1), T_123456 + 0.25, 14, 0, 20, 5000, 25000, 1, 1, 2, True, 3, 3, 3, 192)
+MAY_1 = dt.date(2024, 5, 1)
+XST_V0 = p.TxStats(0, MAY_1, T_123456 + 0.25, 3, 0, 20, 5000, 25000, 0, 1, 2, False, 1, 1, 1, 32)
+XST_V6 = p.TxStats(6, MAY_1, T_123456 + 0.25, 14, 0, 20, 5000, 25000, 1, 1, 2, True, 3, 3, 3, 192)
 
 # (body as written by hand, expected sentence, whether our encoder writes exactly this body)
 CASES: list[tuple[str, p.Sentence, bool]] = [
@@ -228,6 +229,7 @@ def test_truncated_line_without_checksum_is_only_caught_by_require_checksum() ->
         dataclasses.replace(CST_V6, sequence_number=1),
         dataclasses.replace(CST_V6, noise_stddev=None),
         dataclasses.replace(CST_V0, version=5),
+        dataclasses.replace(CST_V0, mode=6),  # would read back as version 6
         dataclasses.replace(XST_V6, pwramp_txlevel=3),
         p.UnknownSentence("sn", "TTA", ()),
     ],
@@ -283,3 +285,80 @@ def test_pps_owtt_from_mm2_bit_field() -> None:
 )  # fmt: skip
 def test_clock_mode_encoding_for_firmware(version: str, encoding: str) -> None:
     assert p.clock_mode_encoding_for(version) is p.ClockModeEncoding[encoding]
+
+
+# ---------------------------------------------------------------------------- LineSplitter
+
+K = p.LineErrorKind
+
+
+def _feed_bytewise(data: bytes, splitter: p.LineSplitter | None = None) -> list[p.SplitterEvent]:
+    splitter = splitter or p.LineSplitter()
+    out = [event for i in range(len(data)) for event in splitter.feed(data[i : i + 1])]
+    return out + splitter.flush()
+
+
+def test_splitter_any_terminator_and_any_chunking() -> None:
+    a, b, c = _line("CATXP,32")[:-2], _line("CATXF,32")[:-2], _line("CAMPA,1,2")[:-2]
+    data = a + b"\r\n" + b + b"\n" + c + b"\r" + b"\r\n\n"
+    expected = [p.Line(a), p.Line(b), p.Line(c)]
+    splitter = p.LineSplitter()
+    assert splitter.feed(data) == expected and splitter.flush() == []
+    assert _feed_bytewise(data) == expected
+    assert [p.parse_sentence(e.raw) for e in expected if isinstance(e, p.Line)] == [
+        p.TxStarted(32), p.TxFinished(32), p.PingReceived(1, 2)
+    ]  # fmt: skip
+
+
+def test_splitter_reports_garbage_between_sentences() -> None:
+    a, b = _line("CATXP,32"), _line("CATXF,32")
+    events = _feed_bytewise(b"\x00\xffnoise" + a + b"junk\r\n" + b"  " + b + b"tail")
+    assert events == [
+        p.LineError(K.GARBAGE, b"\x00\xffnoise", 7),
+        p.Line(a[:-2]),
+        p.LineError(K.GARBAGE, b"junk", 4),
+        p.LineError(K.GARBAGE, b"  ", 2),
+        p.Line(b[:-2]),
+        p.LineError(K.GARBAGE, b"tail", 4),
+    ]
+
+
+def test_splitter_caps_garbage_runs() -> None:
+    events = p.LineSplitter(max_line_bytes=100).feed(b"x" * 250 + b"\n")
+    assert [(e.kind, e.length) for e in events if isinstance(e, p.LineError)] == [
+        (K.GARBAGE, 100), (K.GARBAGE, 100), (K.GARBAGE, 50)
+    ]  # fmt: skip
+
+
+def test_splitter_discards_overlong_lines_and_recovers() -> None:
+    long_line = _line("CARXD,2,1,0,1," + "AB" * 200)
+    good = _line("CATXF,32")
+    events = _feed_bytewise(long_line + good)
+    assert len(events) == 2
+    first = events[0]
+    assert isinstance(first, p.LineError) and first.kind is K.OVERLONG
+    assert first.length == len(long_line) - 2 and first.raw == long_line[:300]
+    assert events[1] == p.Line(good[:-2])
+    assert p.LineSplitter(max_line_bytes=600).feed(long_line) == [p.Line(long_line[:-2])]
+
+
+def test_splitter_reports_non_ascii_lines() -> None:
+    bad = b"$CARXD,2,1,0,1,\xc3\xa9*00"
+    events = p.LineSplitter().feed(bad + b"\r\n" + _line("CATXF,32"))
+    assert events == [p.LineError(K.NON_ASCII, bad, len(bad)), p.Line(_line("CATXF,32")[:-2])]
+
+
+def test_splitter_truncated_sentence_then_next_one() -> None:
+    cut = _line("CARXD,2,1,0,1,48656C6C6F")[:12]
+    good = _line("CATXF,32")
+    events = p.LineSplitter().feed(cut + good + b"$CATX")
+    assert events == [p.LineError(K.TRUNCATED, cut, len(cut)), p.Line(good[:-2])]
+
+
+def test_splitter_flush_reports_a_partial_line() -> None:
+    splitter = p.LineSplitter()
+    assert splitter.feed(b"$CATX") == []
+    assert splitter.flush() == [p.LineError(K.TRUNCATED, b"$CATX", 5)]
+    assert splitter.flush() == []
+    with pytest.raises(ValueError):
+        p.LineSplitter(max_line_bytes=0)

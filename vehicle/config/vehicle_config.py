@@ -81,7 +81,7 @@ class ControlConfig:
     prior_std_m: float = param(30.0, unit="m", lo=0.1, hi=1e5, help="fixed prior on the source in J")
     standoff_m: float = param(50.0, unit="m", lo=0.0, hi=10000.0, help="standoff radius around the source")
     standoff_weight: float = param(20.0, lo=0.0, hi=1e6, help="weight of the standoff term")
-    standoff_margin_m: float = param(8.0, unit="m", lo=0.0, hi=1000.0,
+    standoff_margin_m: float = param(15.0, unit="m", lo=0.0, hi=1000.0,
                                      help="the standoff term starts this far outside standoff_m")
     standoff_uncertainty_sigmas: float = param(2.0, lo=0.0, hi=10.0,
                                                help="the standoff grows by this many std of the source estimate")
@@ -95,7 +95,7 @@ class ControlConfig:
     speed_max_mps: float = param(1.5, unit="m/s", lo=0.1, hi=5.0, help="v_max")
     speed_nominal_mps: float = param(1.15, unit="m/s", lo=0.0, hi=5.0, help="speed when the gradient is zero")
     yaw_rate_max_rad_s: float = param(6.0 * DEG, unit="rad/s", lo=0.001, hi=2.0, help="turn-rate limit")
-    speed_gain: float = param(8.0, lo=0.0, hi=1e4, help="Gamma for speed: m/s per unit of d(cost)/d(along-track m)")
+    speed_gain: float = param(20.0, lo=0.0, hi=1e4, help="Gamma for speed: m/s per unit of d(cost)/d(along-track m)")
     lookahead_range_fraction: float = param(0.2, lo=0.0, hi=2.0,
                                             help="the lookahead distance is at least this fraction of the range")
     heading_time_constant_s: float = param(4.0, unit="s", lo=0.5, hi=600.0,

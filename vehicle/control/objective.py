@@ -15,10 +15,12 @@ standoff term ``c_s sum_i max(0, (R - r_i)/R)^2``.
 J is the same for a vehicle circling clockwise or counter-clockwise (broadside either way).
 Two vehicles circling in opposite directions cannot hold a separation: they pass each
 other and the separation cycles. An optional circulation term
-``c_c sum_i (1 - sin gamma_i)/2`` (``gamma`` the relative bearing of the source, positive to
+``c_c sum_i (1 - sin gamma_i)^2/4`` (``gamma`` the relative bearing of the source, positive to
 starboard) makes every vehicle keep the source on its starboard side, i.e. all circle
-clockwise; with ``c_c/2`` above J's heading curvature at broadside the port-side circle
-is no longer a minimum. ``c_c = 0`` is the paper's cost.
+clockwise. It is flat to second order at the starboard broadside (it adds no stiffness
+there, so it does not slow a far vehicle's approach) and has curvature ``-c_c`` at the
+port broadside, which is no longer a minimum once ``c_c`` exceeds J's heading curvature.
+``c_c = 0`` is the paper's cost.
 
 The gradient is with respect to every vehicle's north, east and heading, so the same
 function serves the centralized law each vehicle evaluates on its copies (paper eq. 6).
@@ -139,7 +141,7 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
     R = st.standoff_m
     standoff = 0.0
     circulation = 0.0
-    cc = 0.5 * st.circulation_weight
+    cc = 0.25 * st.circulation_weight
     grads: list[tuple[float, float, float]] = []
     for (_U, a, m, sigma, derivs, r), (q_n, q_e, psi) in zip(terms, poses):
         aWa = a[0] * (w11 * a[0] + w12 * a[1]) + a[1] * (w12 * a[0] + w22 * a[1])
@@ -160,8 +162,9 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
         if cc > 0.0:
             l_n, l_e = (x_n - q_n) / r, (x_e - q_e) / r
             gamma = math.atan2(l_e, l_n) - psi
-            circulation += cc * (1.0 - math.sin(gamma))
-            cg = cc * math.cos(gamma)
+            one_minus = 1.0 - math.sin(gamma)
+            circulation += cc * one_minus * one_minus
+            cg = 2.0 * cc * one_minus * math.cos(gamma)  # -d(cost)/d(gamma)
             # d gamma/d q = -n/r with n = [-l_E, l_N]; d gamma/d psi = -1
             g[0] += cg * (-l_e) / r
             g[1] += cg * l_n / r

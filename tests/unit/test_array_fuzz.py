@@ -1,0 +1,136 @@
+"""Property-based fuzzing of the TWA1 decoders and the reassembler (hypothesis, derandomized).
+
+The decoders may only ever raise ``ProtocolError``; whatever decodes re-encodes to the
+same bytes; the reassembler never crashes and its counters add up."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drivers.hydrophone_array import control as ctl
+from drivers.hydrophone_array.protocol import ArrayDatagram, ProtocolError, decode_datagram, encode_datagram
+from drivers.hydrophone_array.reassembly import Reassembler
+
+FUZZ = settings(max_examples=300, derandomize=True, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+@st.composite
+def valid_datagrams(draw: st.DrawFn) -> bytes:
+    fmt = draw(st.sampled_from([1, 2]))
+    s = draw(st.integers(1, 6))
+    c = draw(st.integers(1, 9))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    iq = (rng.uniform(-1.2, 1.2, (s, c)) + 1j * rng.uniform(-1.2, 1.2, (s, c))).astype(np.complex64)
+    d = ArrayDatagram(seq=draw(st.integers(0, 2**32 - 1)), t_ns=draw(st.integers(0, 2**64 - 1)),
+                      rate_hz=draw(st.integers(1, 2**32 - 1)), lo_hz=draw(st.floats(-1e9, 1e9)), iq=iq,
+                      flags=draw(st.integers(0, 255)), sample_format=fmt,
+                      gain_cdb=draw(st.integers(-32768, 32767)),
+                      full_scale_upa=draw(st.floats(0.5, 2.0**40, width=32)))
+    return encode_datagram(d)
+
+
+def _fix_crc(raw: bytes) -> bytes:
+    return raw[:-4] + struct.pack(">I", zlib.crc32(raw[:-4])) if len(raw) >= 4 else raw
+
+
+@st.composite
+def mutated_datagrams(draw: st.DrawFn) -> bytes:
+    raw = bytearray(draw(valid_datagrams()))
+    for _ in range(draw(st.integers(1, 4))):
+        kind = draw(st.sampled_from(["flip", "set", "cut", "extend", "splice"]))
+        if kind == "flip" and raw:
+            i = draw(st.integers(0, len(raw) - 1))
+            raw[i] ^= 1 << draw(st.integers(0, 7))
+        elif kind == "set" and raw:
+            i = draw(st.integers(0, min(len(raw) - 1, 43)))  # mostly header fields
+            raw[i] = draw(st.integers(0, 255))
+        elif kind == "cut":
+            del raw[draw(st.integers(0, len(raw))):]
+        elif kind == "extend":
+            raw += draw(st.binary(max_size=40))
+        elif kind == "splice" and raw:
+            i = draw(st.integers(0, len(raw) - 1))
+            raw[i:i + 4] = draw(st.binary(min_size=4, max_size=4))
+    out = bytes(raw)
+    return _fix_crc(out) if draw(st.booleans()) else out  # a valid CRC reaches the deeper checks
+
+
+def _decode_or_protocol_error(raw: bytes) -> None:
+    try:
+        d = decode_datagram(raw)
+    except ProtocolError as err:
+        assert err.reason and err.raw == raw
+        return
+    assert np.isfinite(d.iq.view(np.float32)).all() and d.iq.shape == (d.samples, d.channels)
+    assert encode_datagram(d) == raw  # the decoder keeps every bit of an accepted datagram
+
+
+@FUZZ
+@given(st.binary(max_size=300))
+def test_random_bytes(raw: bytes) -> None:
+    _decode_or_protocol_error(raw)
+
+
+@FUZZ
+@given(st.binary(min_size=40, max_size=120))
+def test_random_bytes_behind_a_valid_magic(tail: bytes) -> None:
+    _decode_or_protocol_error(_fix_crc(b"TWA1\x01" + tail))
+
+
+@FUZZ
+@given(mutated_datagrams())
+def test_mutated_datagrams(raw: bytes) -> None:
+    _decode_or_protocol_error(raw)
+
+
+@FUZZ
+@given(st.one_of(st.binary(max_size=80), st.text(max_size=60).map(lambda t: t.encode("utf-8", "replace")),
+                 st.sampled_from([b"SET ", b"SET LO ", b"OK ", b"ERR ", b"STATUS", b"SET DEST a"]).flatmap(
+                     lambda p: st.binary(max_size=30).map(lambda b: p + b))))
+def test_control_decoders(line: bytes) -> None:
+    for decode in (ctl.decode_command, ctl.decode_reply, ctl.decode_status):
+        try:
+            decode(line)
+        except ProtocolError as err:
+            assert err.reason
+    buf = ctl.LineBuffer(max_line_bytes=32)
+    for line_out in buf.feed(line) + buf.feed(line):
+        assert b"\n" not in line_out and len(line_out) <= 32
+
+
+@st.composite
+def streams(draw: st.DrawFn) -> list[ArrayDatagram]:
+    out = []
+    seq = draw(st.integers(0, 2**32 - 1))
+    t = draw(st.integers(0, 2**40))
+    for _ in range(draw(st.integers(0, 40))):
+        s = draw(st.integers(1, 70))
+        c = draw(st.sampled_from([8, 8, 8, 2]))
+        rate = draw(st.sampled_from([1000, 1000, 1000, 8000]))
+        seq = (seq + draw(st.sampled_from([1, 1, 1, 1, 0, 2, -1, 3, 100, -100, 2**31]))) % 2**32
+        t += draw(st.sampled_from([s * 1_000_000, s * 1_000_000, 0, -5_000_000, 10**12]))
+        iq = np.full((s, c), seq % 7, dtype=np.complex64)
+        lo = draw(st.sampled_from([0.0, 5.0]))
+        out.append(ArrayDatagram(seq=seq, t_ns=max(t, 0), rate_hz=rate, lo_hz=lo, iq=iq,
+                                 flags=draw(st.integers(0, 7)), gain_cdb=draw(st.sampled_from([0, 0, 10]))))
+    return out
+
+
+@FUZZ
+@given(streams(), st.integers(1, 300), st.integers(0, 6))
+def test_reassembler_never_crashes(ds: list[ArrayDatagram], block: int, depth: int) -> None:
+    r = Reassembler(block_samples=block, reorder_depth=depth)
+    blocks = [b for d in ds for b in r.feed(d)] + r.flush()
+    c = r.counters
+    assert c["datagrams"] == len(ds)
+    assert c["datagrams"] == c["delivered"] + c["duplicates"] + c["late"] + r.waiting
+    assert r.waiting == 0 and c["blocks"] == len(blocks)
+    assert c["blocks"] * block <= sum(d.samples for d in ds)
+    for b in blocks:
+        assert b.iq.shape[0] == block and b.iq.shape[1] in (2, 8)
