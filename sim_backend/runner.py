@@ -87,15 +87,24 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True) -
     sim = Simulation(scenario, log)
     watch = HostStopwatch()
 
+    tty = sys.stderr.isatty()
+    marks = [0.25, 0.5, 0.75]
+
     def progress(t: float) -> None:
-        if not quiet:
-            pct = 100.0 * t / scenario.duration_s
-            print(f"\r{scenario.name}: t = {t:6.0f} s of {scenario.duration_s:.0f} s ({pct:3.0f} %)",
-                  end="", file=sys.stderr, flush=True)
+        """A progress line: rewritten in place on a terminal, a few plain lines otherwise."""
+        if quiet:
+            return
+        frac = t / scenario.duration_s
+        line = f"{scenario.name}: t = {t:6.0f} s of {scenario.duration_s:.0f} s ({100 * frac:3.0f} %)"
+        if tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif marks and frac >= marks[0]:
+            marks.pop(0)
+            print(line, file=sys.stderr, flush=True)
 
     sim.run(progress)
     wall = watch.elapsed_s()
-    if not quiet:
+    if not quiet and tty:
         print(file=sys.stderr)
     log.close()
     return RunResult(scenario, out_dir, log_path, wall, sim.world, sim.nodes)

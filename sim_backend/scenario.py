@@ -35,7 +35,8 @@ class VehicleSpec:
     id: int = param(1, lo=1, hi=31, help="vehicle id (modem address)")
     north_m: float = param(0.0, unit="m", help="start position, north")
     east_m: float = param(0.0, unit="m", help="start position, east")
-    heading_rad: float = param(0.0, unit="rad", lo=-2 * math.pi, hi=2 * math.pi, help="start heading, also the transit heading")
+    heading_rad: float = param(0.0, unit="rad", lo=-2 * math.pi, hi=2 * math.pi,
+                               help="start heading, also the transit heading")
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,8 @@ class Scenario:
     comms: CommsSpec = field(default_factory=CommsSpec, metadata={"help": "acoustic channel between vehicles"})
     sensors: SensorsSpec = field(default_factory=SensorsSpec, metadata={"help": "navigation sensors"})
     vehicle: VehicleConfig = field(default_factory=VehicleConfig,
-                                   metadata={"help": "the vehicle config every AUV runs (id, team, transit set per vehicle)"})
+                                   metadata={"help": "the vehicle config every AUV runs "
+                                                     "(id, team, transit set per vehicle)"})
 
     def validate(self) -> tuple[str, str, Any] | None:
         ids = [v.id for v in self.vehicles]

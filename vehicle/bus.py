@@ -55,7 +55,7 @@ class Bus:
                 self.pending.append((cb, msg))
 
     def latest(self, topic: Topic[M]) -> M | None:
-        return self._latest.get(topic.name)  # type: ignore[no-any-return]
+        return self._latest.get(topic.name)
 
     def drain(self, topic: Topic[M]) -> list[M]:
         """Every queued message of a ``queue`` topic, oldest first, removing them."""

@@ -33,7 +33,11 @@ class LogWriter:
         if (path is None) == (stream is None):
             raise ValueError("give exactly one of path or stream")
         self.path = Path(path) if path is not None else None
-        self._fh: IO[str] = stream if stream is not None else open(path, "a", encoding="utf-8")  # noqa: SIM115
+        if stream is not None:
+            self._fh: IO[str] = stream
+        else:
+            assert self.path is not None
+            self._fh = open(self.path, "a", encoding="utf-8")
         self._getters: dict[str, Callable[[Any], Any]] = {}
         self.records = 0
         self.bad_values = 0
@@ -91,10 +95,13 @@ def read_log(path: str | os.PathLike[str]) -> Iterator[Record]:
                 row = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            if row and row[0] == "#topic":
-                schemas[row[1]] = row[2]
+            if not isinstance(row, list) or len(row) < 3:
                 continue
-            names = schemas.get(row[2])
-            if names is None or len(row) != 3 + len(names):
+            if row[0] == "#topic":
+                if isinstance(row[1], str) and isinstance(row[2], list):
+                    schemas[row[1]] = row[2]
                 continue
-            yield Record(row[0], row[1], row[2], dict(zip(names, row[3:])))
+            names = schemas.get(row[2]) if isinstance(row[2], str) else None
+            if names is None or len(row) != 3 + len(names) or not isinstance(row[0], (int, float)):
+                continue
+            yield Record(float(row[0]), str(row[1]), row[2], dict(zip(names, row[3:])))

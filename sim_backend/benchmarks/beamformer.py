@@ -16,20 +16,20 @@ about -10 dB per element), which is where this table draws the line.
 
 Cost: a stream at the default data rate (8 channels x 8 kS/s complex, int16 datagrams
 and analysis blocks of 256 samples, K = 64, a decision every 16 blocks) through decode,
-reassembly and the pipeline, timed with ``time.perf_counter``: a host-domain
-measurement, and the only reason this module imports ``time``.
+reassembly and the pipeline, timed with ``hal.linux.HostStopwatch`` (``time.perf_counter``
+underneath): a host-domain measurement; only ``hal/linux`` touches the wall clock.
 """
 
 from __future__ import annotations
 
 import math
-import time  # host-domain timing of the cost table only (design.md, Time)
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from drivers.hydrophone_array.protocol import decode_datagram
 from drivers.hydrophone_array.reassembly import AnalysisBlock, Reassembler
+from hal.linux.clock import HostStopwatch
 from sim_backend.devices.hydrophone_array.signal import (
     ArrayGeometry,
     SignalScene,
@@ -166,20 +166,21 @@ def cost_table(seed: int, duration_s: float = 64.0, repeats: int = 3, setup: Set
     def keep(name: str, seconds: float) -> None:
         best[name] = min(best.get(name, math.inf), seconds)
 
+    watch = HostStopwatch()  # host-domain durations (design.md, Time)
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        watch.restart()
         decoded = [decode_datagram(d) for d in raw]
-        keep("decode", time.perf_counter() - t0)
+        keep("decode", watch.elapsed_s())
         reasm = Reassembler(block_samples=block)
-        t0 = time.perf_counter()
+        watch.restart()
         blocks = [b for d in decoded for b in reasm.feed(d)]
-        keep("reassembly", time.perf_counter() - t0)
+        keep("reassembly", watch.elapsed_s())
         for meth in METHODS:
             pipe = BearingPipeline(PipelineConfig(method=meth))
-            t0 = time.perf_counter()
+            watch.restart()
             for b in blocks:
                 pipe.process(b.iq, b.rate_hz, b.lo_hz, b.t_s)
-            keep(meth, time.perf_counter() - t0)
+            keep(meth, watch.elapsed_s())
     per = len(raw)
     head = f"{'stage':<34} {'us/datagram':>11} {'x real time':>12}"
     lines = [

@@ -51,8 +51,8 @@ def _tiny_log(path: Path) -> None:
         log.write(t, "v1", T.SOURCE_ESTIMATE, T.SourceEstimate(t, north, 55.0, (north, 55.0), (1.0,) * 4,
                                                               1, 1, t, 0))
     log.write(40.0, "v1", T.MISSION, T.MissionState(40.0, "track", "first_usable_bearing"))
-    log.write(100.0, "v1", T.FUSION, T.FusionEvent(100.0, (3,), (), 2.0))
-    log.write(110.0, "v1", T.FUSION, T.FusionEvent(110.0, (), (3,), 0.0))  # not a fusion event
+    log.write(100.0, "v1", T.FUSION, T.FusionEvent(100.0, (3,), (), 2.0, 0))
+    log.write(110.0, "v1", T.FUSION, T.FusionEvent(110.0, (), (3,), 0.0, 0))  # not a fusion event
     log.write(240.0, "v1", T.COMMAND, T.Command(240.0, 0.0, 0.0, 0.0, "done"))
     log.close()
     with open(path, "a", encoding="utf-8") as fh:
@@ -76,5 +76,5 @@ def test_tiny_hand_written_log(tmp_path: Path) -> None:
 def test_empty_or_garbage_log(tmp_path: Path, content: str) -> None:
     (tmp_path / LOG_NAME).write_text(content, encoding="utf-8")
     run = collect(tmp_path / LOG_NAME)
-    assert run.vehicles() == [] and run.truncated == bool(content)  # read_log raises on the bare 5
+    assert run.vehicles() == [] and not run.truncated  # read_log skips the bare 5 and goes on
     _check_pngs(draw_run(tmp_path), tmp_path, 1_000)

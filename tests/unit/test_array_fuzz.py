@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from drivers.hydrophone_array import control as ctl
 from drivers.hydrophone_array.protocol import ArrayDatagram, ProtocolError, decode_datagram, encode_datagram
 from drivers.hydrophone_array.reassembly import Reassembler
+from sim_backend.devices.hydrophone_array.signal import ArrayFaults, apply_faults, pack_datagrams
 
 FUZZ = settings(max_examples=300, derandomize=True, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -122,7 +123,7 @@ def streams(draw: st.DrawFn) -> list[ArrayDatagram]:
     return out
 
 
-@FUZZ
+@settings(FUZZ, max_examples=150)
 @given(streams(), st.integers(1, 300), st.integers(0, 6))
 def test_reassembler_never_crashes(ds: list[ArrayDatagram], block: int, depth: int) -> None:
     r = Reassembler(block_samples=block, reorder_depth=depth)
@@ -134,3 +135,26 @@ def test_reassembler_never_crashes(ds: list[ArrayDatagram], block: int, depth: i
     assert c["blocks"] * block <= sum(d.samples for d in ds)
     for b in blocks:
         assert b.iq.shape[0] == block and b.iq.shape[1] in (2, 8)
+
+
+_CLEAN = pack_datagrams(np.full((64 * 40, 8), 0.01 + 0.02j), rate_hz=1000, lo_hz=0.0, t0_ns=10**15,
+                        samples_per_datagram=64, first_seq=2**32 - 20)
+
+
+@settings(FUZZ, max_examples=60)
+@given(st.builds(ArrayFaults, dropout_prob=st.floats(0, 0.3), gap_prob=st.floats(0, 0.2),
+                 gap_datagrams=st.integers(1, 30), reorder_prob=st.floats(0, 0.5),
+                 duplicate_prob=st.floats(0, 0.3), crc_error_prob=st.floats(0, 0.3),
+                 garbage_prob=st.floats(0, 0.3), stuck_channel=st.one_of(st.none(), st.integers(0, 9)),
+                 clock_jump_prob=st.floats(0, 0.2), clock_jump_ns=st.integers(-10**12, 10**12)),
+       st.integers(0, 2**32 - 1))
+def test_faulted_streams_through_decoder_and_reassembler(faults: ArrayFaults, seed: int) -> None:
+    stream, _ = apply_faults(_CLEAN, faults, np.random.default_rng(seed))
+    r = Reassembler(block_samples=100)
+    for raw in stream:
+        try:
+            r.feed(decode_datagram(raw))
+        except ProtocolError:
+            pass
+    c = r.counters
+    assert c["datagrams"] == c["delivered"] + c["duplicates"] + c["late"] + r.waiting

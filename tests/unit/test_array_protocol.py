@@ -7,6 +7,7 @@ import json
 import math
 import struct
 import zlib
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -21,6 +22,15 @@ from drivers.hydrophone_array.protocol import (
     encode_datagram,
 )
 from drivers.hydrophone_array.reassembly import Reassembler
+from sim_backend.devices.hydrophone_array.signal import (
+    ArrayFaults,
+    ArrayGeometry,
+    SignalScene,
+    apply_faults,
+    pack_datagrams,
+    plane_wave_delays_s,
+    synthesize,
+)
 
 
 def build(*, magic: bytes = b"TWA1", version: int = 1, flags: int = 0, channels: int = 2, fmt: int = 1,
@@ -362,3 +372,31 @@ def test_flags_over_a_block() -> None:
     blocks = [b for d in (dgram(0, 0, flags=2), dgram(1, 100, flags=1 | 4)) for b in r.feed(d)]
     assert len(blocks) == 1 and blocks[0].clipped and blocks[0].test_signal and not blocks[0].pps_locked
     assert r.counters["clipped_blocks"] == 1
+
+
+def test_injected_faults_are_seen_by_the_decoder_and_the_reassembler() -> None:
+    tau = plane_wave_delays_s(0.3, ArrayGeometry())
+    iq = synthesize(SignalScene(), tau, 256 * 300, np.random.default_rng(0)).iq
+    clean = pack_datagrams(iq, rate_hz=8000, lo_hz=9000.0, t0_ns=10**18, first_seq=2**32 - 50)
+    faults = ArrayFaults(dropout_prob=0.02, gap_prob=0.01, gap_datagrams=3, reorder_prob=0.05,
+                         duplicate_prob=0.03, crc_error_prob=0.03, garbage_prob=0.03, stuck_channel=5,
+                         clock_jump_prob=0.01)
+    stream, injected = apply_faults(clean, faults, np.random.default_rng(1))
+    assert apply_faults(clean, faults, np.random.default_rng(1))[0] == stream  # deterministic
+    assert all(v > 0 for v in injected.values()), injected
+    errors: Counter[str] = Counter()
+    r = Reassembler()
+    blocks = []
+    for raw in stream:
+        try:
+            blocks += r.feed(decode_datagram(raw))
+        except ProtocolError as err:
+            errors[err.reason] += 1
+    c = r.counters
+    assert errors["crc"] == injected["crc_errors"]
+    assert sum(errors.values()) == injected["crc_errors"] + injected["garbage"]
+    assert c["duplicates"] == injected["duplicated"] and c["reordered"] >= injected["reordered"] - 1
+    lost = injected["dropped"] + injected["gap_datagrams"] + injected["crc_errors"]
+    assert lost - 3 <= c["lost_datagrams"] <= lost
+    assert 1 <= c["time_jumps"] <= injected["clock_jumps"] and c["seq_restarts"] == 0
+    assert blocks and all(np.ptp(b.iq[:, 5].real) == 0.0 for b in blocks)  # the stuck channel

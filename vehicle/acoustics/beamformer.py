@@ -69,7 +69,7 @@ def crb_stochastic_rad2(h_rad: float, snr: float, snapshots: int, n_elements: in
     return 6.0 * (1.0 + m * snr) / (snapshots * m * m * (m * m - 1) * snr * snr * kd2 * math.cos(h_rad) ** 2)
 
 
-def eigen_snr(eigenvalues: FloatArray, n_sources: int = 1) -> float:
+def eigen_snr(eigenvalues: npt.ArrayLike, n_sources: int = 1) -> float:
     """``SNR_hat = (lambda_1 - sigma_n^2) / (M sigma_n^2)`` with ``sigma_n^2`` the mean of the
     ``M - D`` smallest eigenvalues (math.md 7.2); linear, per element per snapshot, >= 0."""
     lam = np.sort(np.asarray(eigenvalues, dtype=np.float64))

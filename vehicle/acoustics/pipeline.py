@@ -56,6 +56,8 @@ class PipelineConfig:
     window: str = param("hann", choices=WINDOWS, help="analysis window of the block FFT")
     detect_blocks: int = param(16, lo=1, hi=4096, help="blocks per detector decision")
     pfa: float = param(1e-3, lo=1e-12, hi=0.5, help="false-alarm probability per bin and decision")
+    threshold: str = param("cfar", choices=("cfar", "gamma"),
+                           help="detector threshold: exact for CA-CFAR, or math.md 7.3 gammainccinv")
     guard_bins: int = param(2, lo=0, hi=256, help="CA-CFAR guard bins on each side")
     reference_bins: int = param(8, lo=1, hi=1024, help="CA-CFAR reference bins on each side")
     persistence_m: int = param(3, lo=1, hi=64, help="detections needed (M of N)")
@@ -80,7 +82,7 @@ class PipelineConfig:
 
     def detector(self) -> DetectorConfig:
         return DetectorConfig(self.pfa, self.guard_bins, self.reference_bins, self.persistence_m,
-                              self.persistence_n)
+                              self.persistence_n, self.threshold)
 
     def band_hz(self) -> tuple[float, float] | None:
         if self.band_min_hz <= 0.0 and self.band_max_hz <= 0.0:
@@ -171,7 +173,7 @@ class BearingPipeline:
         self._new = 0
         energy = self._energy[start // cfg.detect_blocks]
         energy[:] = bin_energy(self._spec[start:stop])
-        decision = detect_energy(energy, cfg.detect_blocks * cfg.elements, self._det, self._tested)
+        decision = detect_energy(energy, cfg.detect_blocks * cfg.elements, self._det, self._tested, self._window)
         c["decisions"] += 1
         c["detections"] += decision.detected
         self.persistence.update(decision.detected)
@@ -196,7 +198,7 @@ class BearingPipeline:
         cfg = self.config
         n = self._raw.shape[1]
         looks = cfg.snapshots * cfg.elements
-        overall = detect_energy(self._energy.mean(axis=0), looks, self._det, self._tested)
+        overall = detect_energy(self._energy.mean(axis=0), looks, self._det, self._tested, self._window)
         freq_hz = lo_hz + float(baseband_frequencies_hz(n, rate_hz)[overall.best_bin])
         if not freq_hz > 0.0:
             self._counters["no_frequency"] += 1

@@ -134,7 +134,7 @@ def _convert(tp: Any, value: Any, meta: Mapping[str, Any], source: str, key: str
         return value
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(source, key, f"a list", value)
+            raise ConfigError(source, key, "a list", value)
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(value) != len(args):
                 raise ConfigError(source, key, f"a list of {len(args)} values", value)
@@ -156,7 +156,7 @@ def _convert(tp: Any, value: Any, meta: Mapping[str, Any], source: str, key: str
         lo, hi = meta.get("lo"), meta.get("hi")
         unit = meta.get("unit", "")
         if (lo is not None and num < lo) or (hi is not None and num > hi):
-            rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+            rng = f"[{_fmt(lo)}, {'inf' if hi is None else _fmt(hi)}]"
             raise ConfigError(source, key, f"a value in {rng} {unit}".rstrip(), value)
         _check_choices(num, meta, source, key)
         return num

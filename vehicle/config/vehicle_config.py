@@ -131,7 +131,8 @@ class MissionConfig:
     region_center_e_m: float = param(0.0, unit="m", help="operating region: circle centre, east")
     region_radius_m: float = param(2000.0, unit="m", lo=1.0, hi=1e6, help="operating region radius")
     operating_depth_m: float = param(2.0, unit="m", lo=0.0, hi=500.0, help="depth while tracking")
-    surface_every_s: float = param(0.0, unit="s", lo=0.0, hi=86400.0, help="surface for a GPS fix this often (0: never)")
+    surface_every_s: float = param(0.0, unit="s", lo=0.0, hi=86400.0,
+                                   help="surface for a GPS fix this often (0: never)")
     surface_for_s: float = param(30.0, unit="s", lo=1.0, hi=3600.0, help="time at the surface per fix")
 
 

@@ -1,0 +1,306 @@
+"""``cotrack benchmark estimator``: GEKF accuracy against the per-trajectory Cramer-Rao bound,
+and the cost of one GEKF predict + update (math.md 1.4, 2 and 6.2).
+
+Accuracy (the static-source Monte Carlo of math.md 1.4): a static source at about 144 m
+closest-approach range, two sensors 40 m apart in trail on one track at 1 m/s (straight
+legs heading east, or a gentle constant starboard turn with ``path="turn"``), one bearing per
+sensor every second. The source's along-track position is drawn per run, so every run
+has its own geometry. Bearings follow the ambiguous model (math.md 2.1) at the TRUE
+geometry, ``z = h(x) + v``, ``v ~ N(0, sigma(x))`` with the filter's own noise law
+(``ArrayConfig(snr_ref_db=0).noise_model()``: sigma ~ (0.9 deg)^2 at 144 m broadside);
+a value beyond endfire is folded back as the world does. The prior is
+``N(x + e0, P0)``, ``e0 ~ N(0, P0)``, ``P0 = (60 m)^2 I``. Both sensors' bearings go
+sequentially into ONE filter (a centralized estimate) for every variant (robust, newton,
+paper_literal, ekf) and every noise source: ``measured`` gives the filter the true inverse
+SNR of each bearing, ``range_model`` lets it use g(r) at its own estimate. All eight
+configurations see the same random numbers (common random numbers).
+
+Reported per configuration: divergences (final error > 5 m), RMSE of the final error over
+the other runs, the median NEES ``e^T P^-1 e`` over those runs (2-D: 1.39 when consistent),
+and the per-trajectory bound of math.md 6.2 for a static source (F = I, Q = 0):
+``J_K = P0^-1 + sum_k sum_i U_i(x_true)``, bound = ``sqrt(mean_runs tr J_K^-1)``. With
+``measured`` the variance carries no information about x, so ``U = a a^T/sigma``; with
+``range_model`` the full ``U = a a^T/sigma + b b^T/(2 sigma^2)`` (``objective.information``
+with variance_info "none" / "full").
+
+Cost: microseconds per ``RandomWalkSource.predict`` + ``gekf.update`` (robust, measured
+SNR, informed prior) against a plain-float 2-state EKF written inline here, timed with
+``HostStopwatch`` (best of three batches).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from hal.linux.clock import HostStopwatch
+from vehicle.config.vehicle_config import ArrayConfig
+from vehicle.control.objective import ObjectiveSettings, information
+from vehicle.estimation.bearing_model import NoiseModel, geometry, variance
+from vehicle.estimation.gekf import CHI2_1_999, GekfSettings, NoiseSource, Variant, update
+from vehicle.estimation.source_model import RandomWalkSource
+from vehicle.geometry import wrap_pi
+
+Path = Literal["straight", "turn"]
+VARIANTS: tuple[Variant, ...] = ("robust", "newton", "paper_literal", "ekf")
+NOISE_SOURCES: tuple[NoiseSource, ...] = ("measured", "range_model")
+SNR_REF_DB = 0.0  # sigma ~ (0.9 deg)^2 at 144 m broadside with the default array
+RANGE_M = 144.0
+BASELINE_M = 40.0
+SPEED_MPS = 1.0
+TURN_RADIUS_M = 1000.0  # path="turn": starboard turn, 0.057 deg/s, 11 deg over 200 s
+PRIOR_STD_M = 60.0
+DIVERGED_M = 5.0
+TARGET_RATIO = 1.5
+TARGET_UPDATE_US = 20.0
+HALF_PI = 0.5 * math.pi
+
+# one bearing: (z, q_n, q_e, psi, g_true)
+Shot = tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class Run:
+    x_true: tuple[float, float]
+    x0: tuple[float, float]
+    shots: list[list[Shot]]  # per step, per sensor
+
+
+def noise_model() -> NoiseModel:
+    return replace(ArrayConfig(), snr_ref_db=SNR_REF_DB).noise_model()
+
+
+def sensor_poses(steps: int, path: Path) -> list[list[tuple[float, float, float]]]:
+    """Per step (1 s), per sensor: (north, east, heading). Both on one track, 40 m in trail."""
+    out = []
+    for k in range(steps):
+        poses = []
+        for lag in (0.0, BASELINE_M):
+            s = k * SPEED_MPS - lag  # arc length along the track
+            if path == "straight":
+                poses.append((0.0, s, HALF_PI))
+            else:  # start heading east, turn to starboard about a centre to the south
+                th = s / TURN_RADIUS_M
+                poses.append((-TURN_RADIUS_M * (1.0 - math.cos(th)), TURN_RADIUS_M * math.sin(th), HALF_PI + th))
+        out.append(poses)
+    return out
+
+
+def draw_runs(runs: int, seed: int, steps: int, path: Path, model: NoiseModel) -> list[Run]:
+    rng = np.random.default_rng(seed)
+    poses = sensor_poses(steps, path)
+    leg = steps * SPEED_MPS
+    out = []
+    for _ in range(runs):
+        x_true = (RANGE_M, float(rng.uniform(0.3 * leg, 0.7 * leg)))
+        e0 = rng.normal(0.0, PRIOR_STD_M, 2)
+        v = rng.standard_normal((steps, 2))
+        shots: list[list[Shot]] = []
+        for k, step_poses in enumerate(poses):
+            row = []
+            for i, (q_n, q_e, psi) in enumerate(step_poses):
+                geo = geometry(x_true[0], x_true[1], q_n, q_e, psi, True)
+                g = model.inverse_snr(geo.r)[0]
+                z = geo.h + math.sqrt(variance(model, geo.h, g)[0]) * float(v[k, i])
+                if z > HALF_PI:  # the cone angle cannot exceed endfire: fold back
+                    z = math.pi - z
+                elif z < -HALF_PI:
+                    z = -math.pi - z
+                row.append((z, q_n, q_e, psi, g))
+            shots.append(row)
+        out.append(Run(x_true, (x_true[0] + float(e0[0]), x_true[1] + float(e0[1])), shots))
+    return out
+
+
+def trace_bound(run: Run, model: NoiseModel, full: bool) -> float:
+    """tr J_K^-1, J_K = P0^-1 + sum_k sum_i U_i(x_true) (math.md 6.2, static source)."""
+    st = ObjectiveSettings(noise=model, variance_info="full" if full else "none", prior_std_m=PRIOR_STD_M)
+    j11 = j22 = 1.0 / PRIOR_STD_M**2
+    j12 = 0.0
+    for row in run.shots:
+        u = information(run.x_true[0], run.x_true[1], [(s[1], s[2], s[3]) for s in row], st, with_prior=False)
+        j11 += u[0]
+        j12 += u[1]
+        j22 += u[2]
+    return (j11 + j22) / (j11 * j22 - j12 * j12)
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    diverged: int
+    rmse_m: float
+    median_nees: float
+    gated_per_run: float
+
+
+def filter_runs(runs: list[Run], model: NoiseModel, settings: GekfSettings, s_gate: bool = False) -> Outcome:
+    """Every run through one filter. ``s_gate`` (diagnosis): call ``update`` ungated and drop
+    a bearing whose innovation fails the chi-square gate on the innovation variance
+    ``S = a^T P a + sigma`` instead of on ``sigma`` alone; identical to gating before the update."""
+    src = RandomWalkSource(q_m2_per_s=0.0)
+    measured = settings.noise_source == "measured"
+    sq: list[float] = []
+    nees: list[float] = []
+    diverged = gated = 0
+    p0 = PRIOR_STD_M**2
+    for run in runs:
+        x = list(run.x0)
+        P = [[p0, 0.0], [0.0, p0]]
+        for row in run.shots:
+            x, P = src.predict(x, P, 1.0)
+            for z, q_n, q_e, psi, g in row:
+                res = update(x, P, z, q_n, q_e, psi, model, settings, g if measured else None)
+                if s_gate and res.accepted and res.zeta * res.zeta > CHI2_1_999 * res.innovation_var:
+                    gated += 1
+                    continue
+                if res.accepted:
+                    x, P = res.x, res.P
+                elif res.reason == "gate":
+                    gated += 1
+        e_n, e_e = x[0] - run.x_true[0], x[1] - run.x_true[1]
+        e2 = e_n * e_n + e_e * e_e
+        if not e2 <= DIVERGED_M**2:
+            diverged += 1
+            continue
+        sq.append(e2)
+        det = P[0][0] * P[1][1] - P[0][1] * P[1][0]
+        nees.append((P[1][1] * e_n * e_n - 2.0 * P[0][1] * e_n * e_e + P[0][0] * e_e * e_e) / det)
+    rmse = math.sqrt(sum(sq) / len(sq)) if sq else math.nan
+    med = float(np.median(nees)) if nees else math.nan
+    return Outcome(diverged, rmse, med, gated / max(1, len(runs)))
+
+
+# ----------------------------------------------------------------------------- cost
+def _ekf_inline(x_n: float, x_e: float, p11: float, p12: float, p22: float, z: float, q_n: float,
+                q_e: float, psi: float, g: float, sigma0: float, kappa: float, eps: float,
+                q: float) -> tuple[float, float, float, float, float]:
+    """Plain-float 2-state EKF: random-walk predict, one ambiguous bearing, chi-square gate."""
+    p11 += q
+    p22 += q
+    d_n = x_n - q_n
+    d_e = x_e - q_e
+    r2 = d_n * d_n + d_e * d_e
+    gamma = wrap_pi(math.atan2(d_e, d_n) - psi)
+    s = 1.0 if gamma >= 0.0 else -1.0
+    h = abs(gamma) - HALF_PI
+    a_n = -s * d_e / r2
+    a_e = s * d_n / r2
+    c = math.cos(h)
+    sigma = sigma0 + kappa * g / (c * c + eps)
+    zeta = wrap_pi(z - h)
+    pa_n = p11 * a_n + p12 * a_e
+    pa_e = p12 * a_n + p22 * a_e
+    S = a_n * pa_n + a_e * pa_e + sigma
+    if zeta * zeta / sigma > CHI2_1_999:
+        return x_n, x_e, p11, p12, p22
+    k_n = pa_n / S
+    k_e = pa_e / S
+    return (x_n + k_n * zeta, x_e + k_e * zeta, p11 - k_n * pa_n, p12 - k_n * pa_e, p22 - k_e * pa_e)
+
+
+def time_predict_update_us(calls: int = 20000) -> tuple[float, float]:
+    """(GEKF robust predict + update, inline EKF predict + update) in microseconds per call,
+    best of three batches, at an informed prior (so the robust update takes its full path)."""
+    model = noise_model()
+    settings = GekfSettings()
+    src = RandomWalkSource(q_m2_per_s=0.02)
+    q_n, q_e, psi = 0.0, 100.0, HALF_PI
+    x = [RANGE_M + 1.0, 99.0]
+    P = [[4.0, 0.5], [0.5, 3.0]]
+    geo = geometry(RANGE_M, 100.0, q_n, q_e, psi, True)
+    g = model.inverse_snr(geo.r)[0]
+    z = geo.h + 0.01
+    n = max(1, calls)
+    best_gekf = best_ekf = math.inf
+    watch = HostStopwatch()
+    for _ in range(3):
+        watch.restart()
+        for _ in range(n):
+            xp, Pp = src.predict(x, P, 1.0)
+            update(xp, Pp, z, q_n, q_e, psi, model, settings, g)
+        best_gekf = min(best_gekf, watch.elapsed_s())
+        watch.restart()
+        for _ in range(n):
+            _ekf_inline(x[0], x[1], P[0][0], P[0][1], P[1][1], z, q_n, q_e, psi, g,
+                        model.sigma0_rad2, model.kappa_rad2, model.eps, 0.02)
+        best_ekf = min(best_ekf, watch.elapsed_s())
+    return 1e6 * best_gekf / n, 1e6 * best_ekf / n
+
+
+# ----------------------------------------------------------------------------- table
+def _row(label: str, ns: str, out: Outcome, bound: float, runs: int) -> str:
+    return (f"{label:<16}{ns:<13}{f'{out.diverged}/{runs}':>9}{out.rmse_m:>9.3f}{bound:>9.3f}"
+            f"{out.rmse_m / bound:>12.2f}{out.median_nees:>10.2f}{out.gated_per_run:>11.1f}")
+
+
+def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight") -> str:
+    """The accuracy and cost tables as one printable string."""
+    watch = HostStopwatch()
+    model = noise_model()
+    geo = geometry(RANGE_M, 0.0, 0.0, 0.0, HALF_PI, True)
+    sigma_b = variance(model, geo.h, model.inverse_snr(RANGE_M)[0])[0]
+    drawn = draw_runs(runs, seed, steps, path, model)
+    bounds = {full: math.sqrt(sum(trace_bound(r, model, full) for r in drawn) / max(1, len(drawn)))
+              for full in (False, True)}
+    how = ("straight legs heading east" if path == "straight"
+           else f"a constant starboard turn of radius {TURN_RADIUS_M:.0f} m")
+    lines = [
+        f"GEKF static-source Monte Carlo (math.md 1.4, 6.2): {runs} runs x {steps} s, seed {seed}",
+        f"  geometry: 2 sensors 40 m apart in trail, {SPEED_MPS:.0f} m/s on {how}; source at "
+        f"{RANGE_M:.0f} m closest approach, along-track position drawn per run in [0.3, 0.7] x leg",
+        f"  bearings 1 Hz per sensor, ambiguous model at the true geometry, sigma(x_true) = "
+        f"({math.degrees(math.sqrt(sigma_b)):.2f} deg)^2 at {RANGE_M:.0f} m broadside (snr_ref_db = "
+        f"{SNR_REF_DB:g}, eps = {model.eps:g}, floor {math.degrees(math.sqrt(model.sigma0_rad2)):.1f} deg)",
+        f"  prior N(x_true + e0, P0), e0 ~ N(0, P0), P0 = ({PRIOR_STD_M:.0f} m)^2 I; both sensors fed "
+        "sequentially into one centralized filter",
+        f"  diverged: final error > {DIVERGED_M:.0f} m; RMSE and median NEES over the other runs "
+        "(NEES consistent: 1.39)",
+        "  bound: sqrt(mean_runs tr J_K^-1), J_K = P0^-1 + sum_k sum_i U_i(x_true); U = a a^T/sigma for "
+        "measured, full U = a a^T/sigma + b b^T/(2 sigma^2) for range_model",
+        "",
+        f"{'variant':<16}{'sigma from':<13}{'diverged':>9}{'RMSE m':>9}{'bound m':>9}{'RMSE/bound':>12}"
+        f"{'med NEES':>10}{'gated/run':>11}",
+    ]
+    robust_ok: list[bool] = []
+    for ns in NOISE_SOURCES:
+        bound = bounds[ns == "range_model"]
+        for variant in VARIANTS:
+            out = filter_runs(drawn, model, GekfSettings(variant=variant, noise_source=ns))
+            if variant == "robust":
+                robust_ok.append(out.diverged == 0 and out.rmse_m <= TARGET_RATIO * bound)
+            lines.append(_row(variant, ns, out, bound, runs))
+    verdict = "met" if robust_ok and all(robust_ok) else "NOT met"
+    lines += [f"target: robust has 0 divergences and RMSE <= {TARGET_RATIO} x bound (both noise sources): "
+              f"{verdict}",
+              "",
+              "diagnosis: the gekf gate tests zeta^2/sigma (math.md 1.4), which ignores the prior's share "
+              "a^T P a of the innovation variance;",
+              "with P0 = (60 m)^2 at 144 m the predicted bearing std is ~24 deg against ~1 deg, so early "
+              "bearings are gated. Robust, gate changed:"]
+    for ns in NOISE_SOURCES:
+        bound = bounds[ns == "range_model"]
+        ungated = GekfSettings(variant="robust", noise_source=ns, gate_chi2=math.inf)
+        lines.append(_row("robust S-gate", ns, filter_runs(drawn, model, ungated, s_gate=True), bound, runs))
+        lines.append(_row("robust no gate", ns, filter_runs(drawn, model, ungated), bound, runs))
+    mc_s = watch.elapsed_s()
+    updates = (len(VARIANTS) + 2) * len(NOISE_SOURCES) * runs * steps * 2
+    gekf_us, ekf_us = time_predict_update_us()
+    lines += [
+        f"Monte Carlo wall time {mc_s:.1f} s for {updates} updates "
+        f"({1e6 * mc_s / max(1, updates):.1f} us per update, bearing synthesis and bounds included)",
+        "",
+        "cost per predict + update (HostStopwatch, best of 3 x 20000 calls)",
+        f"{'filter':<44}{'us/call':>9}",
+        f"{'GEKF robust, measured SNR (vehicle code)':<44}{gekf_us:>9.1f}",
+        f"{'plain-float 2-state EKF (inline)':<44}{ekf_us:>9.1f}",
+        f"ratio GEKF/EKF {gekf_us / ekf_us:.1f}; target GEKF predict + update <= {TARGET_UPDATE_US:.0f} us: "
+        f"{'met' if gekf_us <= TARGET_UPDATE_US else 'NOT met'}",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(run())

@@ -1,0 +1,1 @@
+"""The simulation's ``cotrack`` subcommands, registered as entry points."""

@@ -1,0 +1,37 @@
+"""``cotrack benchmark NAME``: print a benchmark table (speed and accuracy targets live
+here, not in timed test assertions)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from vehicle.commands import Command, parser
+
+BENCHMARKS = {
+    "sim-speed": ("sim_backend.benchmarks.sim_speed", "wall time and real-time factor of a mission; GEKF cost"),
+    "estimator": ("sim_backend.benchmarks.estimator", "GEKF variants: RMSE, divergences, Cramer-Rao bound"),
+    "beamformer": ("sim_backend.benchmarks.beamformer", "beamformers: RMSE / sqrt(CRB), processing cost"),
+}
+
+
+def _main(argv: list[str]) -> int:
+    p = parser("benchmark", "Print a benchmark table.")
+    p.add_argument("name", choices=sorted(BENCHMARKS), help="; ".join(f"{k}: {v[1]}" for k, v in BENCHMARKS.items()))
+    p.add_argument("--scenario", default="claytor-lake", help="sim-speed: the scenario to time")
+    p.add_argument("--runs", type=int, default=100, help="estimator: Monte Carlo runs")
+    p.add_argument("--trials", type=int, default=300, help="beamformer: Monte Carlo trials per cell")
+    p.add_argument("--seed", type=int, default=1)
+    a = p.parse_args(argv)
+    mod = importlib.import_module(BENCHMARKS[a.name][0])
+    if a.name == "sim-speed":
+        table = mod.run(scenario=a.scenario)
+    elif a.name == "estimator":
+        table = mod.run(runs=a.runs, seed=a.seed)
+    else:
+        table = mod.run(trials=a.trials, seed=a.seed)
+    sys.stdout.write(table if table.endswith("\n") else table + "\n")
+    return 0
+
+
+COMMAND = Command("benchmark", "print a benchmark table: " + ", ".join(sorted(BENCHMARKS)), _main)

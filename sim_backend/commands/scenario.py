@@ -1,0 +1,42 @@
+"""``cotrack scenario``: print a complete, commented scenario, list or check scenarios."""
+
+from __future__ import annotations
+
+import sys
+
+from sim_backend.scenario import SCENARIO_DIR, Scenario, load_scenario
+from vehicle.commands import Command, config_error_exit, parser
+from vehicle.config.schema import ConfigError, example_yaml
+
+TITLE = """cotrack scenario: the world a simulated mission runs in, and the vehicle config
+every AUV of the team runs (under 'vehicle:', the same keys as 'cotrack config --example').
+Run it with: cotrack sim FILE --out runs/NAME
+"""
+
+
+def _main(argv: list[str]) -> int:
+    p = parser("scenario", "Print an example scenario (--example), list shipped ones, or check a file.")
+    p.add_argument("--example", action="store_true", help="print a complete, commented scenario")
+    p.add_argument("--list", action="store_true", help="list the shipped scenarios")
+    p.add_argument("check", nargs="?", help="a scenario file or name to validate")
+    a = p.parse_args(argv)
+    if a.example:
+        sys.stdout.write(example_yaml(Scenario, TITLE))
+        return 0
+    if a.list:
+        for f in sorted(SCENARIO_DIR.glob("*.yaml")):
+            sc = load_scenario(str(f))
+            print(f"{f.stem:<16} {sc.description}")
+        return 0
+    if a.check:
+        try:
+            sc = load_scenario(a.check)
+        except ConfigError as exc:
+            return config_error_exit(exc)
+        print(f"{a.check}: ok ({len(sc.vehicles)} vehicles, {sc.duration_s:g} s)")
+        return 0
+    p.print_usage(sys.stderr)
+    return 2
+
+
+COMMAND = Command("scenario", "print an example scenario, list or check scenarios", _main)

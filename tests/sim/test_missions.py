@@ -1,0 +1,37 @@
+"""Whole missions in lockstep simulated time; pass/fail is read from the log
+(the core issue's acceptance: claytor-lake and triad, seeds 1-5, 20 s packets, 30 % loss)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from sim_backend.metrics import acceptance, compute_metrics
+from sim_backend.runner import run_scenario
+from sim_backend.scenario import load_scenario
+
+
+def _run(name: str, seed: int, out: Path) -> dict:
+    sc = replace(load_scenario(name), seed=seed)
+    assert sc.comms.interval_s == 20.0 and sc.comms.loss == pytest.approx(0.3)
+    res = run_scenario(sc, out)
+    assert res.log_path is not None
+    return compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_claytor_lake_reproduces_the_field_result(seed: int, tmp_path: Path) -> None:
+    m = _run("claytor-lake", seed, tmp_path)
+    assert acceptance(m) == []
+    assert m["packets_sent"] >= 170  # one packet per vehicle per 20 s over 1800 s
+    assert 0.55 <= m["packets_received"] / m["packets_sent"] <= 0.85  # about 30 % lost
+    assert all(n > 0 for n in m["fusion_events"].values())
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_triad_spreads_three_lines_of_sight(seed: int, tmp_path: Path) -> None:
+    m = _run("triad", seed, tmp_path)
+    assert acceptance(m, min_separation_rad=math.radians(40.0), target_separation_rad=None) == []

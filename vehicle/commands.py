@@ -1,0 +1,52 @@
+"""The command registry (design.md, The vehicle process).
+
+Subcommands of ``cotrack`` are found through the ``cotrack.commands`` entry-point group:
+the flight package registers ``config`` (and later ``run``, ``probe``), ``sim_backend``
+registers ``sim``, ``scenario``, ``plot`` and ``benchmark``. A flight install without
+``sim_backend`` simply lists fewer commands; no flight module imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+
+from vehicle.config.schema import ConfigError
+
+GROUP = "cotrack.commands"
+EXIT_USAGE = 2
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    help: str
+    main: Callable[[list[str]], int]
+
+
+def available() -> dict[str, str]:
+    """Command name -> entry-point target, without importing anything."""
+    return {ep.name: ep.value for ep in entry_points(group=GROUP)}
+
+
+def load(name: str) -> Command:
+    for ep in entry_points(group=GROUP):
+        if ep.name == name:
+            cmd = ep.load()
+            if not isinstance(cmd, Command):
+                raise TypeError(f"entry point {name!r} ({ep.value}) is not a cotrack Command")
+            return cmd
+    raise KeyError(name)
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(prog=f"cotrack {prog}", description=description)
+
+
+def config_error_exit(exc: ConfigError) -> int:
+    """A bad config or scenario: one line naming file, key, expected and found; status 2."""
+    print(f"cotrack: error: {exc}", file=sys.stderr)
+    return EXIT_USAGE
