@@ -4,19 +4,24 @@ here; a 30-minute mission takes seconds and the same seed gives the same log."""
 
 from __future__ import annotations
 
+import importlib
 import io
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
+from hal.hal import Hal
 from hal.linux.clock import HostStopwatch
 from hal.rng import RngFactory
 from sim_backend.clock import SimClock
 from sim_backend.scenario import Scenario
+from sim_backend.streams import SimDevices
 from sim_backend.world.world import World
 from vehicle.bus import Bus
 from vehicle.log import LogWriter
+from vehicle.main import build_vehicle
 from vehicle.node import VehicleNode
 from vehicle.scheduler import Scheduler
 
@@ -31,28 +36,57 @@ class RunResult:
     wall_s: float
     world: World
     nodes: dict[int, VehicleNode]
+    sim: Simulation
+
+
+# Device levels beyond the topic-level defaults: each is a sim_backend module whose
+# ``attach(sim)`` creates the emulators (as world tasks), registers their sim:// streams
+# and returns the device URIs each vehicle's config gets: {vehicle_id: {kind: uri}}.
+COMMS_LEVELS = {"fast": None, "modem": "sim_backend.devices.micromodem.sim_setup"}
+FIDELITIES = {"bearing": None, "signal": "sim_backend.devices.hydrophone_array.sim_setup"}
 
 
 class Simulation:
-    def __init__(self, scenario: Scenario, log: LogWriter | None) -> None:
+    def __init__(self, scenario: Scenario, log: LogWriter | None, comms: str = "fast",
+                 fidelity: str = "bearing") -> None:
         self.sc = scenario
+        self.comms = comms
+        self.fidelity = fidelity
         self.clock = SimClock(scenario.start_utc_s)
         self.log = log
         rng = RngFactory(scenario.seed)
+        self.devices = SimDevices()
+        self.hal = Hal(self.clock, rng, self.devices)
         self.world_bus = Bus("world", self.clock, log)
         self.world_sched = Scheduler(self.world_bus, strict=True)
         self.buses = {v.id: Bus(f"v{v.id}", self.clock, log) for v in scenario.vehicles}
         self.scheds = {vid: Scheduler(bus, strict=True) for vid, bus in self.buses.items()}
         self.world = World(scenario, self.world_bus, self.buses, rng)
+        self.world.topic_comms = comms == "fast"
+        self.world.topic_bearings = fidelity == "bearing"
         ws = self.world_sched
         ws.every(scenario.world_step_s, self.world.physics, "physics", phase_s=scenario.world_step_s)
         ws.every(1.0 / scenario.sensors.rate_hz, self.world.nav_sensors, "nav_sensors")
         ws.every(1.0, self.world.gps, "gps")
         ws.every(1.0 / scenario.acoustics.bearing_rate_hz, self.world.bearings, "array", phase_s=0.5)
         ws.every(1.0, self.world.truth, "truth")
-        self.nodes = {v.id: VehicleNode(scenario.vehicle_config(v), self.buses[v.id], self.scheds[v.id])
-                      for v in scenario.vehicles}
+        overrides: dict[int, dict[str, str]] = {v.id: {} for v in scenario.vehicles}
+        for level, table in ((comms, COMMS_LEVELS), (fidelity, FIDELITIES)):
+            if level not in table:
+                raise ValueError(f"unknown simulation level {level!r}; have {sorted(table)}")
+            module = table[level]
+            if module is not None:
+                for vid, devs in importlib.import_module(module).attach(self).items():
+                    overrides[vid].update(devs)
+        self.vehicles = {}
+        for v in scenario.vehicles:
+            cfg = scenario.vehicle_config(v)
+            if overrides[v.id]:
+                cfg = replace(cfg, devices=replace(cfg.devices, **overrides[v.id]))
+            self.vehicles[v.id] = build_vehicle(cfg, self.hal, self.buses[v.id], self.scheds[v.id], scenario.name)
+        self.nodes: dict[int, VehicleNode] = {vid: veh.node for vid, veh in self.vehicles.items()}
         self.order: list[Scheduler] = [ws, *self.scheds.values()]
+        self.attachments: dict[str, Any] = {}  # what attach() modules keep (emulators, channels)
 
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         end = self.sc.duration_s
@@ -73,7 +107,8 @@ class Simulation:
                 next_report += 60.0
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True) -> RunResult:
+def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True, comms: str = "fast",
+                 fidelity: str = "bearing") -> RunResult:
     """Run one mission; with ``out_dir`` the log is written to ``out_dir/log.jsonl``."""
     log_path = None
     if out_dir is not None:
@@ -84,7 +119,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True) -
         log = LogWriter(log_path)
     else:
         log = LogWriter(stream=io.StringIO())
-    sim = Simulation(scenario, log)
+    sim = Simulation(scenario, log, comms, fidelity)
     watch = HostStopwatch()
 
     tty = sys.stderr.isatty()
@@ -107,4 +142,4 @@ def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True) -
     if not quiet and tty:
         print(file=sys.stderr)
     log.close()
-    return RunResult(scenario, out_dir, log_path, wall, sim.world, sim.nodes)
+    return RunResult(scenario, out_dir, log_path, wall, sim.world, sim.nodes, sim)

@@ -200,6 +200,28 @@ class PacketReceived:
 
 
 @dataclass(frozen=True, slots=True)
+class RawBytes:
+    """Bytes as they crossed a device boundary, for replay through the real driver.
+    ``direction`` is ``rx`` (device -> host) or ``tx``."""
+
+    t_s: float
+    device: str
+    direction: str
+    data_hex: str
+
+
+@dataclass(frozen=True, slots=True)
+class Range:
+    """A range to a teammate, e.g. from a synchronous modem's one-way travel time."""
+
+    t_s: float
+    vehicle_id: int
+    range_m: float
+    variance_m2: float
+    method: str
+
+
+@dataclass(frozen=True, slots=True)
 class Health:
     t_s: float
     component: str
@@ -246,6 +268,8 @@ MODEM_TX = Topic("modem_tx", ModemFrame, "queue", 16)
 MODEM_RX = Topic("modem_rx", ModemFrame, "queue", 16)
 PACKET_RX = Topic("packet_rx", PacketReceived, "queue", 16)
 HEALTH = Topic("health", Health)
+RAW = Topic("raw", RawBytes, "queue", 256)
+RANGE = Topic("range", Range, "queue", 32)
 VEHICLE_TRUTH = Topic("vehicle_truth", VehicleTruth)
 SOURCE_TRUTH = Topic("source_truth", SourceTruth)
 
@@ -253,7 +277,7 @@ ALL_TOPICS: dict[str, Topic[Any]] = {
     t.name: t
     for t in (
         COMPASS, SPEED, GPS, DEPTH, BEARING, NAV, SOURCE_ESTIMATE, SIDE_RESOLVED, FUSION, REJECTED,
-        TEAMMATE, COMMAND, OBJECTIVE, MISSION, MODEM_TX, MODEM_RX, PACKET_RX, HEALTH,
+        TEAMMATE, COMMAND, OBJECTIVE, MISSION, MODEM_TX, MODEM_RX, PACKET_RX, HEALTH, RAW, RANGE,
         VEHICLE_TRUTH, SOURCE_TRUTH,
     )
 }

@@ -19,6 +19,12 @@ class MonotonicClock:
     def utc_s(self) -> float:
         return time.time()
 
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        """The idle wait of a loop with no descriptors to watch (hal/linux only)."""
+        if seconds > 0.0:
+            time.sleep(seconds)
+
 
 class HostStopwatch:
     """Host-domain elapsed time, for wall-time figures (``wall_s``) and benchmarks."""

@@ -102,7 +102,7 @@ def accuracy_table(trials: int, snapshots: int, seed: int, setup: Setup | None =
         "xi = K (M SNR)^2 / (1 + M SNR), the information SNR of CRB_sto (-> M K SNR at high SNR)",
         head, "-" * len(head),
     ]
-    worst_above = 0.0
+    worst_above = dict.fromkeys(METHODS, 0.0)
     for snr_db in SNRS_DB:
         snr = 10.0 ** (snr_db / 10.0)
         mksnr = m * snapshots * snr
@@ -123,17 +123,19 @@ def accuracy_table(trials: int, snapshots: int, seed: int, setup: Setup | None =
             ratios = {meth: math.sqrt(float(np.mean(err[meth] ** 2)) / crb) for meth in METHODS}
             regime = "above" if xi >= XI_ABOVE else "threshold" if xi >= XI_BELOW else "below"
             if regime == "above":
-                worst_above = max(worst_above, *ratios.values())
+                worst_above = {x: max(worst_above[x], ratios[x]) for x in METHODS}
             cells = " | ".join(f"{ratios[x]:6.3f} ({det[x] / trials:4.2f})" for x in METHODS)
             lines.append(f"{snr_db:6.1f} {mksnr:7.1f} {xi:6.1f} {h_deg:5.0f} | {cells} | {regime}")
     lo_db, hi_db = (10.0 * math.log10(threshold_snr(x, snapshots, m)) for x in (XI_BELOW, XI_ABOVE))
-    verdict = "PASS" if worst_above <= TARGET_RATIO else "FAIL"
+    verdict = ", ".join(f"{x} {worst_above[x]:.3f} {'PASS' if worst_above[x] <= TARGET_RATIO else 'FAIL'}"
+                        for x in METHODS)
+    spread = 1.96 / math.sqrt(2.0 * trials)
     lines += [
         f"threshold: xi ~ {XI_BELOW:.0f}-{XI_ABOVE:.0f} (math.md 6.1: M K SNR ~ 10-20, its high-SNR form),",
         f"  i.e. SNR ~ {lo_db:.1f} to {hi_db:.1f} dB per element per snapshot at K = {snapshots}, M = {m};",
         "  below it outliers (sidelobe / noise peaks) dominate and no estimator reaches the CRB",
-        f"worst ratio above threshold (xi >= {XI_ABOVE:.0f}): {worst_above:.3f} (target <= {TARGET_RATIO}):"
-        f" {verdict}",
+        f"worst ratio above threshold (xi >= {XI_ABOVE:.0f}), target <= {TARGET_RATIO}: {verdict}",
+        f"  (each ratio is an estimate from {trials} trials: 95 % sampling band about +-{100 * spread:.0f} %)",
     ]
     return "\n".join(lines)
 
@@ -149,8 +151,9 @@ def threshold_snr(xi: float, snapshots: int, elements: int) -> float:
     return (xi + math.sqrt(xi * xi + 4.0 * snapshots * xi)) / (2.0 * snapshots * elements)
 
 
-def cost_table(seed: int, duration_s: float = 64.0, repeats: int = 3, setup: Setup | None = None) -> str:
-    """Real-time factor of decode, reassembly and detector + beamformer at the default rate."""
+def cost_table(seed: int, duration_s: float = 64.0, repeats: int = 5, setup: Setup | None = None) -> str:
+    """Real-time factor of decode, reassembly and detector + beamformer at the default rate
+    (best of ``repeats`` wall-clock runs, so that other load on the host counts least)."""
     setup = setup or Setup()
     block = 256
     rng = np.random.default_rng(seed + 1)

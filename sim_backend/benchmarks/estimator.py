@@ -236,7 +236,8 @@ def _row(label: str, ns: str, out: Outcome, bound: float, runs: int) -> str:
             f"{out.rmse_m / bound:>12.2f}{out.median_nees:>10.2f}{out.gated_per_run:>11.1f}")
 
 
-def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight") -> str:
+def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight",
+        timing_calls: int = 20000) -> str:
     """The accuracy and cost tables as one printable string."""
     watch = HostStopwatch()
     model = noise_model()
@@ -256,8 +257,7 @@ def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight
         f"{SNR_REF_DB:g}, eps = {model.eps:g}, floor {math.degrees(math.sqrt(model.sigma0_rad2)):.1f} deg)",
         f"  prior N(x_true + e0, P0), e0 ~ N(0, P0), P0 = ({PRIOR_STD_M:.0f} m)^2 I; both sensors fed "
         "sequentially into one centralized filter",
-        f"  diverged: final error > {DIVERGED_M:.0f} m; RMSE and median NEES over the other runs "
-        "(NEES consistent: 1.39)",
+        f"  diverged: final error > {DIVERGED_M:.0f} m; RMSE, median NEES (consistent: 1.39) over the others",
         "  bound: sqrt(mean_runs tr J_K^-1), J_K = P0^-1 + sum_k sum_i U_i(x_true); U = a a^T/sigma for "
         "measured, full U = a a^T/sigma + b b^T/(2 sigma^2) for range_model",
         "",
@@ -276,10 +276,8 @@ def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight
     lines += [f"target: robust has 0 divergences and RMSE <= {TARGET_RATIO} x bound (both noise sources): "
               f"{verdict}",
               "",
-              "diagnosis: the gekf gate tests zeta^2/sigma (math.md 1.4), which ignores the prior's share "
-              "a^T P a of the innovation variance;",
-              "with P0 = (60 m)^2 at 144 m the predicted bearing std is ~24 deg against ~1 deg, so early "
-              "bearings are gated. Robust, gate changed:"]
+              "diagnosis, robust with the gate changed: gekf gates on zeta^2/sigma (math.md 1.4); "
+              "S-gate: on zeta^2/(a^T P a + sigma)"]
     for ns in NOISE_SOURCES:
         bound = bounds[ns == "range_model"]
         ungated = GekfSettings(variant="robust", noise_source=ns, gate_chi2=math.inf)
@@ -287,12 +285,12 @@ def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight
         lines.append(_row("robust no gate", ns, filter_runs(drawn, model, ungated), bound, runs))
     mc_s = watch.elapsed_s()
     updates = (len(VARIANTS) + 2) * len(NOISE_SOURCES) * runs * steps * 2
-    gekf_us, ekf_us = time_predict_update_us()
+    gekf_us, ekf_us = time_predict_update_us(timing_calls)
     lines += [
         f"Monte Carlo wall time {mc_s:.1f} s for {updates} updates "
         f"({1e6 * mc_s / max(1, updates):.1f} us per update, bearing synthesis and bounds included)",
         "",
-        "cost per predict + update (HostStopwatch, best of 3 x 20000 calls)",
+        f"cost per predict + update (HostStopwatch, best of 3 x {timing_calls} calls)",
         f"{'filter':<44}{'us/call':>9}",
         f"{'GEKF robust, measured SNR (vehicle code)':<44}{gekf_us:>9.1f}",
         f"{'plain-float 2-state EKF (inline)':<44}{ekf_us:>9.1f}",

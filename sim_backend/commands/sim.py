@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from sim_backend.metrics import compute_metrics
-from sim_backend.runner import run_scenario
+from sim_backend.runner import COMMS_LEVELS, FIDELITIES, run_scenario
 from sim_backend.scenario import load_scenario
 from vehicle.commands import Command, config_error_exit, parser
 from vehicle.config.schema import ConfigError
@@ -35,6 +35,10 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--vehicles", type=int, help="team size (extra vehicles start 10 m abeam of the last)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--out", type=Path, help="run directory (default: runs/NAME-sSEED)")
+    p.add_argument("--comms", choices=sorted(COMMS_LEVELS), default="fast",
+                   help="fast: state packets at topic level; modem: emulated Micromodems on the wire")
+    p.add_argument("--fidelity", choices=sorted(FIDELITIES), default="bearing",
+                   help="bearing: measurement-level array; signal: raw samples through the real driver")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     a = p.parse_args(argv)
@@ -55,10 +59,15 @@ def _main(argv: list[str]) -> int:
             return config_error_exit(err)
         sc = replace(sc, duration_s=a.duration)
     out = a.out or Path("runs") / f"{sc.name}-s{sc.seed}"
-    res = run_scenario(sc, out, quiet=a.quiet)
+    try:
+        res = run_scenario(sc, out, quiet=a.quiet, comms=a.comms, fidelity=a.fidelity)
+    except ModuleNotFoundError as exc:
+        print(f"cotrack: error: --comms {a.comms} / --fidelity {a.fidelity} not available in this build: {exc}",
+              file=sys.stderr)
+        return 2
     assert res.log_path is not None
     m = compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
-    metrics = {"scenario": sc.name, "seed": sc.seed, "duration_s": sc.duration_s, "wall_s": res.wall_s,
+    metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity, "duration_s": sc.duration_s, "wall_s": res.wall_s,
                "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, **m}
     (out / "metrics.json").write_text(json.dumps(_finite(metrics), indent=2) + "\n")
     figures: list[Path] = []

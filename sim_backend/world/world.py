@@ -56,6 +56,8 @@ class World:
         base = scenario.vehicle.array.noise_model()
         self.true_noise = NoiseModel(base.sigma0_rad2, base.kappa_rad2, base.eps, ac.snr_ref_db, ac.r_ref_m,
                                      base.absorption_db_per_m, base.elements, base.low_snr_correction)
+        self.topic_comms = True  # the topic-level acoustic channel (``--comms fast``)
+        self.topic_bearings = True  # the bearing-fidelity array (``--fidelity bearing``)
         self.channel: list[tuple[float, int, int, T.ModemFrame]] = []
         self._seq = 0
         self.packets_sent = 0
@@ -71,8 +73,9 @@ class World:
             v_cmd, w_cmd, z_cmd = (cmd.speed_mps, cmd.yaw_rate_rad_s, cmd.depth_m) if cmd else (0.0, 0.0, 0.0)
             b.state = step(b.state, v_cmd, w_cmd, dt, b.dyn, self.sc.current_north_mps, self.sc.current_east_mps)
             b.depth_m += (z_cmd - b.depth_m) * (1.0 - math.exp(-dt / DEPTH_TAU_S))
-        self._channel_tx()
-        self._channel_rx()
+        if self.topic_comms:
+            self._channel_tx()
+            self._channel_rx()
 
     # ------------------------------------------------------------------ sensors
     def nav_sensors(self) -> None:
@@ -99,6 +102,8 @@ class World:
 
     def bearings(self) -> None:
         """Bearing fidelity: z = h + bias + v, v ~ N(0, sigma(x, q, psi)), truly ambiguous."""
+        if not self.topic_bearings:
+            return
         now = self.bus.clock.now_s()
         ac = self.sc.acoustics
         for b in self.bodies:

@@ -173,6 +173,11 @@ def test_pipeline_timing_hop_and_input_checks() -> None:
     assert pipe.process(x[0], RATE * 2, LO, 0.0) is None  # a rate change empties the ring
     c = pipe.counters
     assert c["bad_blocks"] == 1 and c["resets"] == 1 and c["bearings"] == 2 and c["decisions"] == 6
+    quiet = BearingPipeline(PipelineConfig())
+    assert all(quiet.process(np.zeros((N, 8)), RATE, LO, 0.0) is None for _ in range(K))  # silence
+    bad = [np.full((N, 8), np.nan)] + list(x[:15])  # non-finite: caught at the next decision
+    assert all(quiet.process(blk, RATE, LO, 0.0) is None for blk in bad)
+    assert quiet.counters["silent"] == 1 and quiet.counters["bad_blocks"] == 1
     with pytest.raises(ValueError):
         PipelineConfig(snapshots=60)  # not a multiple of detect_blocks
     with pytest.raises(ValueError):

@@ -71,7 +71,7 @@ def _run(variant: str, P, z: float, noise_source: str = "range_model", x=X0, g_m
 # ----------------------------------------------------------------------------- (1) step = Fisher / Newton step
 def test_robust_fisher_step_implies_the_fd_score_and_covariance() -> None:
     P = 4.0 * np.eye(2)  # 2 m std at 100 m: warm-up off
-    a, b, sig, h, U = model_terms(X0)
+    _, _, sig, h, U = model_terms(X0)
     z = h + 0.5 * math.sqrt(sig)  # zeta^2/sigma = 0.25: no clipping
     res = _run("robust", P, z)
     assert res.accepted and res.step == "fisher"
@@ -105,18 +105,18 @@ def test_corrected_R_is_the_first_derivative_part_of_the_fd_hessian() -> None:
     """math.md 1.1: Hess l = R - (zeta/sigma) Hess h + (1 - zeta^2/sigma)/(2 sigma) Hess sigma."""
     a, b, sig, h, _ = model_terms(X0)
     zeta = 2.0 * math.sqrt(sig)
-    z = h + zeta
-    nll = lambda x: negative_log_likelihood(list(x), z, Q_N, Q_E, PSI, MODEL)  # noqa: E731
     d = 1e-2
 
-    def hess(f):
+    def nll(x) -> float:
+        return negative_log_likelihood(list(x), h + zeta, Q_N, Q_E, PSI, MODEL)
+
+    def hess(f) -> np.ndarray:
         return np.array([fd_grad(lambda x, k=k: fd_grad(f, x, d)[k], X0, d) for k in range(2)])
 
-    H_model = R_corrected(a, b, sig, zeta) - zeta / sig * hess(h_of) + (1 - zeta**2 / sig) / (2 * sig) * hess(sigma_of)
+    second_order = -zeta / sig * hess(h_of) + (1 - zeta**2 / sig) / (2 * sig) * hess(sigma_of)
     H_fd = hess(nll)
-    assert np.abs(H_model - H_fd).max() <= 1e-5 * np.abs(H_fd).max()
-    H_lit = R_paper_literal(a, b, sig, zeta) - zeta / sig * hess(h_of) + (1 - zeta**2 / sig) / (2 * sig) * hess(sigma_of)
-    assert np.abs(H_lit - H_fd).max() > 1e-2 * np.abs(H_fd).max()
+    assert np.abs(R_corrected(a, b, sig, zeta) + second_order - H_fd).max() <= 1e-5 * np.abs(H_fd).max()
+    assert np.abs(R_paper_literal(a, b, sig, zeta) + second_order - H_fd).max() > 1e-2 * np.abs(H_fd).max()
 
 
 def test_robust_clips_the_variance_part_of_the_score() -> None:
@@ -193,3 +193,134 @@ def test_robust_reduces_to_the_ekf_when_b_vanishes(case: str) -> None:
     assert res.accepted
     np.testing.assert_allclose(np.array(res.x), x_e, rtol=1e-9)
     np.testing.assert_allclose(np.array(res.P), P_e, rtol=1e-9, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- (3) Bartlett identity by Monte Carlo
+def _whitened_error(M: np.ndarray, U: np.ndarray) -> float:
+    """Spectral norm of U^-1/2 (M - U) U^-1/2: weighs the tiny variance direction (b b^T ~ 1e-5 of
+    a a^T/sigma here) as much as the bearing direction."""
+    w, V = np.linalg.eigh(U)
+    Wh = V @ np.diag(w**-0.5) @ V.T
+    return float(np.linalg.norm(Wh @ (M - U) @ Wh, 2))
+
+
+def test_bartlett_identity_monte_carlo() -> None:
+    a, b, sig, h, U = model_terms(X0)  # at the true state
+    rng = np.random.default_rng(20240601)
+    aa, ab, bb = np.outer(a, a), np.outer(a, b) + np.outer(b, a), np.outer(b, b)
+    chunks, N = 5, 200_000  # 1e6 draws: the whitened error has std ~0.3 % (E[R]) and ~0.4 % (Cov[s])
+    sum_R, sum_R_lit, scores = np.zeros((2, 2)), np.zeros((2, 2)), []
+    for _ in range(chunks):
+        zeta = rng.normal(h, math.sqrt(sig), N) - h  # z ~ N(h, sigma)
+        R = aa / sig + (zeta / sig**2)[:, None, None] * ab + ((zeta**2 / sig - 0.5) / sig**2)[:, None, None] * bb
+        R_lit = (aa / sig + (zeta / (2 * sig**2))[:, None, None] * ab
+                 + ((zeta**2 / sig + 1.0 / math.log(sig)) / (4 * sig**2))[:, None, None] * bb)
+        sum_R += R.sum(axis=0)
+        sum_R_lit += R_lit.sum(axis=0)
+        scores.append(-(zeta / sig)[:, None] * a + ((1 - zeta**2 / sig) / (2 * sig))[:, None] * b)
+    assert _whitened_error(sum_R / (chunks * N), U) < 0.01
+    # expected: the b-direction of E[R_lit] is (1 + 1/ln sigma)/2 = 0.42 of U's
+    assert _whitened_error(sum_R_lit / (chunks * N), U) > 0.3
+    # the score: zero mean, covariance U
+    s = np.concatenate(scores)
+    m = s.mean(axis=0)
+    assert len(s) * m @ np.linalg.solve(U, m) < 20.0  # chi2_2 of the sample mean
+    assert _whitened_error(np.cov(s.T), U) < 0.015
+
+
+def test_corrected_R_has_one_negative_eigenvalue_for_every_residual() -> None:
+    """math.md 1.3: R = B C B^T with det C = -1/(2 sigma^3) < 0."""
+    a, b, sig, _, _ = model_terms(X0)
+    for c in (0.0, 0.5, 1.0, 4.0, 25.0):
+        ev = np.linalg.eigvalsh(R_corrected(a, b, sig, math.sqrt(c * sig)))
+        assert ev[0] < 0.0 < ev[1]
+
+
+# ----------------------------------------------------------------------------- (4) bad input
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("bad", ["z_nan", "z_inf", "qn_nan", "qe_inf", "psi_nan"])
+def test_nonfinite_input_is_rejected_and_prior_kept(variant: str, bad: str) -> None:
+    x, P = [60.0, 80.0], [[4.0, 0.5], [0.5, 9.0]]
+    args = {"z": h_of(X0), "q_n": Q_N, "q_e": Q_E, "psi": PSI}
+    key, val = {"z_nan": ("z", math.nan), "z_inf": ("z", math.inf), "qn_nan": ("q_n", math.nan),
+                "qe_inf": ("q_e", -math.inf), "psi_nan": ("psi", math.nan)}[bad]
+    args[key] = val
+    res = update(list(x), [list(r) for r in P], args["z"], args["q_n"], args["q_e"], args["psi"], MODEL,
+                 GekfSettings(variant=variant))  # type: ignore[arg-type]
+    assert not res.accepted
+    assert res.reason == "nonfinite_input"
+    assert res.x == x and res.P == P
+
+
+@pytest.mark.parametrize("g", [0.0, -1.0, math.nan, math.inf])
+def test_bad_measured_snr_is_rejected(g: float) -> None:
+    res = _run("robust", 4.0 * np.eye(2), h_of(X0), noise_source="measured", g_measured=g)
+    assert not res.accepted and res.reason == "bad_snr"
+    assert res.x == list(X0)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("P", [[[4.0, 5.0], [5.0, 4.0]], [[4.0, 4.0], [4.0, 4.0]], [[0.0, 0.0], [0.0, 0.0]],
+                               [[-4.0, 0.0], [0.0, -4.0]], [[1e300, 0.0], [0.0, 1e300]]],
+                         ids=["indefinite", "singular", "zero", "negative", "huge"])
+def test_bad_covariance_falls_back_without_raising(variant: str, P) -> None:
+    res = update([60.0, 80.0], P, h_of(X0) + 0.001, Q_N, Q_E, PSI, MODEL, GekfSettings(variant=variant))  # type: ignore[arg-type]
+    assert all(math.isfinite(v) for v in res.x)
+    assert all(math.isfinite(v) for row in res.P for v in row)
+    if res.accepted:
+        assert np.all(np.linalg.eigvalsh(np.array(res.P)) > 0.0)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG gekf.update: a non-finite P is not rejected: inf/NaN in P[0][0] "
+                   "makes repair_spd return a non-finite diagonal and `assert Lp is not None` raises "
+                   "AssertionError; NaN in P[1][1] is silently replaced by 4*I and the update is accepted")
+@pytest.mark.parametrize("P", [[[math.inf, 0.0], [0.0, 4.0]], [[math.nan, 0.0], [0.0, 4.0]],
+                               [[4.0, 0.0], [0.0, math.nan]]], ids=["inf00", "nan00", "nan11"])
+def test_nonfinite_covariance_is_rejected(P) -> None:
+    res = update([60.0, 80.0], P, h_of(X0) + 0.001, Q_N, Q_E, PSI, MODEL, GekfSettings())
+    assert not res.accepted
+
+
+def test_huge_residual_is_gated_except_paper_literal() -> None:
+    P = 4.0 * np.eye(2)
+    z = h_of(X0) + 0.5  # ~11 sigma: zeta^2/sigma = 120 > 10.83
+    for variant in ("robust", "newton", "ekf"):
+        res = _run(variant, P, z)
+        assert not res.accepted and res.reason == "gate"
+        assert res.x == list(X0) and res.P == _lists(P)
+    res = _run("paper_literal", P, z)
+    assert res.reason != "gate"
+
+
+# ----------------------------------------------------------------------------- (5) random geometries
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
+@given(
+    variant=st.sampled_from(VARIANTS),
+    noise_source=st.sampled_from(["measured", "range_model"]),
+    r=st.floats(5.0, 2000.0),
+    beta=st.floats(-math.pi, math.pi),
+    psi=st.floats(-math.pi, math.pi),
+    std_n=st.floats(0.1, 300.0),
+    std_e=st.floats(0.1, 300.0),
+    corr=st.floats(-0.99, 0.99),
+    resid_sigmas=st.floats(-5.0, 5.0),
+    g=st.floats(0.01, 100.0),
+)
+def test_every_variant_returns_finite_results(variant, noise_source, r, beta, psi, std_n, std_e, corr,
+                                              resid_sigmas, g) -> None:
+    x = [r * math.cos(beta), r * math.sin(beta)]
+    P = [[std_n**2, corr * std_n * std_e], [corr * std_n * std_e, std_e**2]]
+    geo = geometry(x[0], x[1], 0.0, 0.0, psi)
+    sig = variance(MODEL, geo.h, g if noise_source == "measured" else MODEL.inverse_snr(geo.r)[0])[0]
+    z = geo.h + resid_sigmas * math.sqrt(sig)
+    res = update(x, P, z, 0.0, 0.0, psi, MODEL, GekfSettings(variant=variant, noise_source=noise_source), g)
+    assert all(math.isfinite(v) for v in res.x)
+    assert all(math.isfinite(v) for row in res.P for v in row)
+    if res.accepted:
+        Pn = np.array(res.P)
+        np.testing.assert_allclose(Pn, Pn.T, rtol=0, atol=1e-12 * np.abs(Pn).max())
+        assert np.all(np.linalg.eigvalsh(Pn) > 0.0)
+        # information never decreases: P+ <= P- (Loewner)
+        assert np.linalg.eigvalsh(np.array(P) - Pn).min() >= -1e-9 * np.abs(P).max()
+    else:
+        assert res.x == x

@@ -13,9 +13,10 @@ sample rate, LO, time stamp) at a time:
 3. the bearing variance is ``sigma = sigma_0 + kappa / SNR_hat * c(h)`` (math.md 2.4,
    2.5a, 7.2) and the result carries the persistence state as ``detected``.
 
-A change of block length, channel count, rate or LO empties the ring. Times are the
-caller's (``t_s`` of the block's first sample); a result is stamped at the centre of the
-span of its K blocks.
+A change of block length, channel count, rate or LO empties the ring; a block of the wrong
+shape is counted and skipped; non-finite samples (caught once per decision) empty the ring;
+a silent (all-zero) period gives no bearing. Times are the caller's (``t_s`` of the block's first sample); a result is
+stamped at the centre of the span of its K blocks.
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ class BearingResult:
     detected: bool
 
 
-COUNTER_NAMES = ("blocks", "bad_blocks", "resets", "decisions", "detections", "bearings", "no_frequency")
+COUNTER_NAMES = ("blocks", "bad_blocks", "resets", "decisions", "detections", "bearings", "no_frequency", "silent")
+MIN_SNR = 1e-12  # reported SNR floor (-120 dB): keeps snr_db and sigma finite for a noise-only covariance
 
 
 class BearingPipeline:
@@ -173,6 +175,10 @@ class BearingPipeline:
         self._new = 0
         energy = self._energy[start // cfg.detect_blocks]
         energy[:] = bin_energy(self._spec[start:stop])
+        if not np.isfinite(energy).all():  # a NaN/inf sample in the last blocks: start over
+            c["bad_blocks"] += 1
+            self._key = None
+            return None
         decision = detect_energy(energy, cfg.detect_blocks * cfg.elements, self._det, self._tested, self._window)
         c["decisions"] += 1
         c["detections"] += decision.detected
@@ -198,7 +204,11 @@ class BearingPipeline:
         cfg = self.config
         n = self._raw.shape[1]
         looks = cfg.snapshots * cfg.elements
-        overall = detect_energy(self._energy.mean(axis=0), looks, self._det, self._tested, self._window)
+        mean_energy = self._energy.mean(axis=0)
+        if not mean_energy.any():  # silence: all-zero samples (array muted or disconnected front end)
+            self._counters["silent"] += 1
+            return None
+        overall = detect_energy(mean_energy, looks, self._det, self._tested, self._window)
         freq_hz = lo_hz + float(baseband_frequencies_hz(n, rate_hz)[overall.best_bin])
         if not freq_hz > 0.0:
             self._counters["no_frequency"] += 1
@@ -209,10 +219,11 @@ class BearingPipeline:
             snaps = sample_snapshots(self._raw)
         k_eff = snaps.shape[0]
         est = self.beamformer.estimate(sample_covariance(snaps), freq_hz, self._method)
-        sigma = bearing_variance_rad2(est.h_rad, est.snr, k_eff, cfg.elements, cfg.spacing_m,
+        snr = max(est.snr, MIN_SNR)
+        sigma = bearing_variance_rad2(est.h_rad, snr, k_eff, cfg.elements, cfg.spacing_m,
                                       self.beamformer.wavelength_m(freq_hz), cfg.eps, cfg.sigma_floor_rad2)
         t_s = 0.5 * (float(self._times.min()) + float(self._times.max()) + n / rate_hz)
         self._counters["bearings"] += 1
-        snr_db = 10.0 * math.log10(est.snr) if est.snr > 0.0 else -math.inf
+        snr_db = 10.0 * math.log10(snr)
         return BearingResult(t_s=t_s, h_rad=est.h_rad, sigma_rad2=sigma, snr_db=snr_db, freq_hz=freq_hz,
                              method=self._method, detected=self.persistence.usable)

@@ -153,6 +153,19 @@ class DynamicsConfig:
 
 
 @dataclass(frozen=True)
+class DevicesConfig:
+    """Device URIs (design.md, Devices). Empty: the device is not used (in simulation its
+    data then arrives at topic level)."""
+
+    modem: str = param("", help="WHOI Micromodem, e.g. serial:///dev/micromodem?baud=19200 or sim://v1/modem")
+    array: str = param("", help="towed array data stream, e.g. udp://0.0.0.0:5601")
+    array_control: str = param("", help="towed array control channel, e.g. tcp://192.168.2.20:5600")
+    gps: str = param("", help="GPS receiver, e.g. serial:///dev/auv/gps?baud=9600")
+    compass: str = param("", help="compass, e.g. serial:///dev/auv/compass?baud=19200")
+    autopilot: str = param("", help="autopilot (MAVLink), e.g. udp://0.0.0.0:14550")
+
+
+@dataclass(frozen=True)
 class VehicleConfig:
     """One AUV. ``id`` is its modem address; ``team`` lists every vehicle's id (own included)."""
 
@@ -169,6 +182,7 @@ class VehicleConfig:
     navigation: NavigationConfig = field(default_factory=NavigationConfig, metadata={"help": "navigation"})
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig,
                                      metadata={"help": "motion model (observer copies)"})
+    devices: DevicesConfig = field(default_factory=DevicesConfig, metadata={"help": "device URIs"})
 
     def validate(self) -> tuple[str, str, Any] | None:
         if self.id not in self.team:

@@ -1,0 +1,58 @@
+"""What every driver shares (design.md, Devices): an explicit state machine, a health
+topic with counters, and the raw bytes in and out on the log so that a field capture
+replays through the real driver.
+
+A driver has no thread: the scheduler calls ``poll()`` (goby's ``do_work``) every
+``poll_period_s`` sim seconds; it reads what its HAL stream has, feeds its pure
+``protocol`` module, advances its state machine and publishes typed events on the bus.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from enum import Enum
+
+from vehicle import topics as T
+from vehicle.bus import Bus
+
+
+class DriverState(str, Enum):
+    CONNECT = "connect"
+    CONFIGURE = "configure"
+    RUN = "run"
+    STALE = "stale"
+    RECOVER = "recover"
+
+
+class DriverBase:
+    """Counters, state transitions and raw-byte logging; subclasses implement ``poll``."""
+
+    poll_period_s: float = 0.1
+
+    def __init__(self, name: str, bus: Bus) -> None:
+        self.name = name
+        self.bus = bus
+        self.state = DriverState.CONNECT
+        self.counters: Counter[str] = Counter()
+        self.state_since_s = bus.clock.now_s()
+
+    def poll(self) -> None:
+        raise NotImplementedError
+
+    def set_state(self, state: DriverState, reason: str = "") -> None:
+        if state is not self.state:
+            self.state = state
+            self.state_since_s = self.bus.clock.now_s()
+            self.count(f"state_{state.value}")
+            self.publish_health()
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.counters[key] += n
+
+    def log_raw(self, direction: str, data: bytes) -> None:
+        if data:
+            self.bus.publish(T.RAW, T.RawBytes(self.bus.clock.now_s(), self.name, direction, data.hex()))
+
+    def publish_health(self) -> None:
+        self.bus.publish(T.HEALTH, T.Health(self.bus.clock.now_s(), self.name, self.state.value,
+                                            tuple(sorted(self.counters.items()))))

@@ -1,0 +1,32 @@
+"""Smoke tests of the benchmark tables (design.md, Tests: targets live in the printed
+tables, so nothing here asserts a timing or an accuracy)."""
+
+from __future__ import annotations
+
+from sim_backend.benchmarks import estimator, sim_speed
+
+
+def test_estimator_table_has_every_configuration() -> None:
+    table = estimator.run(runs=3, steps=20, timing_calls=50)
+    rows = [line.split() for line in table.splitlines()]
+    labelled = {(r[0], r[1]) for r in rows if len(r) >= 2}
+    for variant in estimator.VARIANTS:
+        for ns in estimator.NOISE_SOURCES:
+            assert (variant, ns) in labelled, (variant, ns)
+    for label in ("S-gate", "no gate", "target:", "plain-float 2-state EKF", "GEKF robust", "bound"):
+        assert label in table, label
+
+
+def test_estimator_is_reproducible() -> None:
+    a = estimator.run(runs=2, steps=10, timing_calls=10).split("Monte Carlo wall time")[0]
+    b = estimator.run(runs=2, steps=10, timing_calls=10).split("Monte Carlo wall time")[0]
+    assert a == b
+
+
+def test_sim_speed_table_on_a_short_mission() -> None:
+    table = sim_speed.run("claytor-lake", repeats=1, duration_s=60.0, calls=20)
+    for label in ("wall time of the mission", "simulated duration", "real-time factor", ">= 1000 x real time",
+                  "GEKF predict + update <= 20 us", "objective evaluate, 2 vehicles",
+                  "GradientLaw.commands, 2 vehicles", "bus publish + log write", "other"):
+        assert label in table, label
+    assert "60 s simulated" in table
