@@ -10,13 +10,13 @@ A driver has no thread: the scheduler calls ``poll()`` (goby's ``do_work``) ever
 from __future__ import annotations
 
 from collections import Counter
-from enum import Enum
+from enum import StrEnum
 
 from vehicle import topics as T
 from vehicle.bus import Bus
 
 
-class DriverState(str, Enum):
+class DriverState(StrEnum):
     CONNECT = "connect"
     CONFIGURE = "configure"
     RUN = "run"

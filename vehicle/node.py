@@ -89,9 +89,9 @@ class VehicleNode:
             return
         if reason != "ok":
             return self._reject(b.t_s, reason, b.h_rad)
-        llr = self.tracker.llr()
         if self.tracker.try_resolve_by_turns():
-            self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(b.t_s, self.tracker.resolved_side, "own_turns", llr))
+            self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(b.t_s, self.tracker.resolved_side,
+                                                             self.tracker.resolved_how, abs(self.tracker.llr())))
 
     # ------------------------------------------------------------------ comms
     def send_state(self) -> None:

@@ -21,7 +21,9 @@ and the per-trajectory bound of math.md 6.2 for a static source (F = I, Q = 0):
 ``J_K = P0^-1 + sum_k sum_i U_i(x_true)``, bound = ``sqrt(mean_runs tr J_K^-1)``. With
 ``measured`` the variance carries no information about x, so ``U = a a^T/sigma``; with
 ``range_model`` the full ``U = a a^T/sigma + b b^T/(2 sigma^2)`` (``objective.information``
-with variance_info "none" / "full").
+with variance_info "none" / "full"). Diagnosis rows: robust with the chi-square gate on
+``zeta^2/S``, ``S = a^T P a + sigma`` (emulated here), and with no gate; gekf gates on
+``zeta^2/sigma`` (math.md 1.4), which rejects most bearings while the prior is weak.
 
 Cost: microseconds per ``RandomWalkSource.predict`` + ``gekf.update`` (robust, measured
 SNR, informed prior) against a plain-float 2-state EKF written inline here, timed with

@@ -67,7 +67,8 @@ def _main(argv: list[str]) -> int:
         return 2
     assert res.log_path is not None
     m = compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
-    metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity, "duration_s": sc.duration_s, "wall_s": res.wall_s,
+    metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity,
+               "duration_s": sc.duration_s, "wall_s": res.wall_s,
                "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, **m}
     (out / "metrics.json").write_text(json.dumps(_finite(metrics), indent=2) + "\n")
     figures: list[Path] = []

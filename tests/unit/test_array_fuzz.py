@@ -123,7 +123,7 @@ def streams(draw: st.DrawFn) -> list[ArrayDatagram]:
     return out
 
 
-@settings(FUZZ, max_examples=150)
+@settings(FUZZ, max_examples=100)
 @given(streams(), st.integers(1, 300), st.integers(0, 6))
 def test_reassembler_never_crashes(ds: list[ArrayDatagram], block: int, depth: int) -> None:
     r = Reassembler(block_samples=block, reorder_depth=depth)

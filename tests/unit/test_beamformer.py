@@ -175,7 +175,7 @@ def test_pipeline_timing_hop_and_input_checks() -> None:
     assert c["bad_blocks"] == 1 and c["resets"] == 1 and c["bearings"] == 2 and c["decisions"] == 6
     quiet = BearingPipeline(PipelineConfig())
     assert all(quiet.process(np.zeros((N, 8)), RATE, LO, 0.0) is None for _ in range(K))  # silence
-    bad = [np.full((N, 8), np.nan)] + list(x[:15])  # non-finite: caught at the next decision
+    bad = [np.full((N, 8), np.nan), *x[:15]]  # non-finite: caught at the next decision
     assert all(quiet.process(blk, RATE, LO, 0.0) is None for blk in bad)
     assert quiet.counters["silent"] == 1 and quiet.counters["bad_blocks"] == 1
     with pytest.raises(ValueError):

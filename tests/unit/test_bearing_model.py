@@ -21,7 +21,7 @@ def _random_poses(seed: int, count: int, min_abs_sin_gamma: float = 0.2, avoid_p
     """(x_n, x_e, q_n, q_e, psi) with the source away from the array axis (and, for the signed
     model, away from port broadside where h wraps)."""
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[tuple[float, float, float, float, float]] = []
     while len(out) < count:
         q_n, q_e = rng.uniform(-300.0, 300.0, size=2)
         r = rng.uniform(10.0, 800.0)
@@ -90,8 +90,8 @@ def test_sin_h_is_minus_ea_dot_l(ambiguous: bool) -> None:
         ea_l = (math.cos(psi) * (x_n - q_n) + math.sin(psi) * (x_e - q_e)) / r
         assert math.sin(g.h) == pytest.approx(-ea_l, abs=1e-12)
         if not ambiguous:  # the signed model also keeps the side: cos h = e_starboard . l
-            assert math.cos(g.h) == pytest.approx((-math.sin(psi) * (x_n - q_n) + math.cos(psi) * (x_e - q_e)) / r,
-                                                  abs=1e-12)
+            stb_l = (-math.sin(psi) * (x_n - q_n) + math.cos(psi) * (x_e - q_e)) / r
+            assert math.cos(g.h) == pytest.approx(stb_l, abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- derivatives of h

@@ -42,7 +42,7 @@ def test_publish_checks_the_type() -> None:
 
 
 def test_periodic_tasks_run_in_deadline_order_without_drift() -> None:
-    clock, _bus_, sched = _bus()
+    clock, _, sched = _bus()
     seen: list[tuple[str, float]] = []
     sched.every(0.1, lambda: seen.append(("fast", clock.now_s())), "fast")
     sched.every(1.0, lambda: seen.append(("slow", clock.now_s())), "slow", phase_s=0.05)

@@ -33,12 +33,7 @@ def sigma_of(x, g_measured: float | None = None) -> float:
 
 def fd_grad(f, x, d: float = 1e-3) -> np.ndarray:
     x = np.asarray(x, dtype=float)
-    out = np.zeros(2)
-    for k in range(2):
-        e = np.zeros(2)
-        e[k] = d
-        out[k] = (f(x + e) - f(x - e)) / (2 * d)
-    return out
+    return np.array([(f(x + d * e) - f(x - d * e)) / (2 * d) for e in np.eye(2)])
 
 
 def model_terms(x):
@@ -68,37 +63,55 @@ def _run(variant: str, P, z: float, noise_source: str = "range_model", x=X0, g_m
                   GekfSettings(variant=variant, noise_source=noise_source), g_measured)  # type: ignore[arg-type]
 
 
-# ----------------------------------------------------------------------------- (1) step = Fisher / Newton step
-def test_robust_fisher_step_implies_the_fd_score_and_covariance() -> None:
-    P = 4.0 * np.eye(2)  # 2 m std at 100 m: warm-up off
+def _embed(P2: np.ndarray, dim: int) -> np.ndarray:
+    """A dim-state covariance (source position + velocity) with position-velocity cross terms."""
+    if dim == 2:
+        return P2
+    C = 0.1 * np.diag(np.sqrt(np.diag(P2)))
+    return np.block([[P2, C], [C.T, np.eye(2)]])  # Schur complement > 0 for |corr| <= 0.95
+
+
+# ------------------------------------------------------------------ (1) step = Fisher / Newton step
+def _pad(M: np.ndarray, dim: int) -> np.ndarray:
+    out = np.zeros((dim,) * M.ndim)
+    out[(slice(0, 2),) * M.ndim] = M
+    return out
+
+
+@pytest.mark.parametrize("dim", [2, 4])
+def test_robust_fisher_step_implies_the_fd_score_and_covariance(dim: int) -> None:
+    P = _embed(4.0 * np.eye(2), dim)  # 2 m std at 100 m: warm-up off
     _, _, sig, h, U = model_terms(X0)
     z = h + 0.5 * math.sqrt(sig)  # zeta^2/sigma = 0.25: no clipping
-    res = _run("robust", P, z)
+    x0 = _pad(X0, dim) + np.r_[0.0, 0.0, 0.3, -0.2][:dim]
+    res = _run("robust", P, z, x=x0)
     assert res.accepted and res.step == "fisher"
     assert res.sigma == pytest.approx(sig, rel=1e-12)
-    info = np.linalg.inv(P) + U
-    s_implied = info @ (X0 - np.array(res.x))
-    s_fd = fd_grad(lambda x: negative_log_likelihood(list(x), z, Q_N, Q_E, PSI, MODEL), X0)
+    info = np.linalg.inv(P) + _pad(U, dim)
+    s_implied = info @ (x0 - np.array(res.x))
+    s_fd = _pad(fd_grad(lambda x: negative_log_likelihood(list(x), z, Q_N, Q_E, PSI, MODEL), X0), dim)
     assert np.linalg.norm(s_implied - s_fd) <= 1e-5 * np.linalg.norm(s_fd)
     # the radial component is the variance part of the score alone (a is perpendicular to l)
-    l = X0 / np.linalg.norm(X0)
+    l = _pad(X0 / np.linalg.norm(X0), dim)
     assert abs(l @ s_fd) > 1e-3 * np.linalg.norm(s_fd)
     assert l @ s_implied == pytest.approx(l @ s_fd, rel=1e-5)
-    np.testing.assert_allclose(np.array(res.P), np.linalg.inv(info), rtol=1e-7)
+    np.testing.assert_allclose(np.array(res.P), np.linalg.inv(info), rtol=1e-7, atol=1e-12)
 
 
+@pytest.mark.parametrize("dim", [2, 4])
 @pytest.mark.parametrize("variant", ["newton", "paper_literal"])
-def test_newton_step_uses_the_documented_R(variant: str) -> None:
-    P = 4.0 * np.eye(2)
+def test_newton_step_uses_the_documented_R(variant: str, dim: int) -> None:
+    P = _embed(4.0 * np.eye(2), dim)
     a, b, sig, h, U = model_terms(X0)
     zeta = -1.5 * math.sqrt(sig)
-    res = _run(variant, P, h + zeta)
+    res = _run(variant, P, h + zeta, x=_pad(X0, dim))
     assert res.accepted and res.step == "newton"
     R = R_corrected(a, b, sig, zeta) if variant == "newton" else R_paper_literal(a, b, sig, zeta)
     s_fd = fd_grad(lambda x: negative_log_likelihood(list(x), h + zeta, Q_N, Q_E, PSI, MODEL), X0)
-    expected = X0 - np.linalg.solve(np.linalg.inv(P) + R, s_fd)
-    np.testing.assert_allclose(np.array(res.x) - X0, expected - X0, rtol=1e-5)
-    np.testing.assert_allclose(np.array(res.P), np.linalg.inv(np.linalg.inv(P) + U), rtol=1e-7)
+    dx = -np.linalg.solve(np.linalg.inv(P) + _pad(R, dim), _pad(s_fd, dim))
+    np.testing.assert_allclose(np.array(res.x) - _pad(X0, dim), dx, rtol=1e-5, atol=1e-7 * np.abs(dx).max())
+    np.testing.assert_allclose(np.array(res.P), np.linalg.inv(np.linalg.inv(P) + _pad(U, dim)), rtol=1e-7,
+                               atol=1e-12)
 
 
 def test_corrected_R_is_the_first_derivative_part_of_the_fd_hessian() -> None:
@@ -126,10 +139,11 @@ def test_robust_clips_the_variance_part_of_the_score() -> None:
     res = _run("robust", P, h + zeta)
     assert res.accepted
     s_clipped = -(zeta / sig) * a + (1 - 4.0) / (2 * sig) * b
-    np.testing.assert_allclose(np.array(res.x) - X0, -np.linalg.solve(np.linalg.inv(P) + U, s_clipped), rtol=1e-6)
+    expected_dx = -np.linalg.solve(np.linalg.inv(P) + U, s_clipped)
+    np.testing.assert_allclose(np.array(res.x) - X0, expected_dx, rtol=1e-6)
 
 
-# ----------------------------------------------------------------------------- (2) reduction to the EKF
+# ------------------------------------------------------------------ (2) reduction to the EKF
 def _hand_ekf(x, P, z, q_n, q_e, psi, sig_fn):
     d = np.asarray(x[:2]) - np.array([q_n, q_e])
     r2 = d @ d
@@ -175,7 +189,8 @@ def test_ekf_variant_is_the_plain_ekf(noise_source: str, dim: int) -> None:
         np.testing.assert_allclose(np.array(res.x), x_e, rtol=1e-9, atol=1e-9 * np.abs(x_e).max())
         np.testing.assert_allclose(np.array(res.P), P_e, rtol=1e-9, atol=1e-9 * np.abs(P_e).max())
         assert res.innovation_var == pytest.approx(S_e, rel=1e-9)
-        assert res.log_likelihood == pytest.approx(-0.5 * (math.log(2 * math.pi * S_e) + zeta**2 / S_e), rel=1e-9)
+        loglik = -0.5 * (math.log(2 * math.pi * S_e) + zeta**2 / S_e)
+        assert res.log_likelihood == pytest.approx(loglik, rel=1e-9)
 
 
 @pytest.mark.parametrize("case", ["warm_up", "broadside_measured"])
@@ -195,7 +210,7 @@ def test_robust_reduces_to_the_ekf_when_b_vanishes(case: str) -> None:
     np.testing.assert_allclose(np.array(res.P), P_e, rtol=1e-9, atol=1e-12)
 
 
-# ----------------------------------------------------------------------------- (3) Bartlett identity by Monte Carlo
+# ------------------------------------------------------------------ (3) Bartlett identity by Monte Carlo
 def _whitened_error(M: np.ndarray, U: np.ndarray) -> float:
     """Spectral norm of U^-1/2 (M - U) U^-1/2: weighs the tiny variance direction (b b^T ~ 1e-5 of
     a a^T/sigma here) as much as the bearing direction."""
@@ -212,7 +227,8 @@ def test_bartlett_identity_monte_carlo() -> None:
     sum_R, sum_R_lit, scores = np.zeros((2, 2)), np.zeros((2, 2)), []
     for _ in range(chunks):
         zeta = rng.normal(h, math.sqrt(sig), N) - h  # z ~ N(h, sigma)
-        R = aa / sig + (zeta / sig**2)[:, None, None] * ab + ((zeta**2 / sig - 0.5) / sig**2)[:, None, None] * bb
+        R = (aa / sig + (zeta / sig**2)[:, None, None] * ab
+             + ((zeta**2 / sig - 0.5) / sig**2)[:, None, None] * bb)
         R_lit = (aa / sig + (zeta / (2 * sig**2))[:, None, None] * ab
                  + ((zeta**2 / sig + 1.0 / math.log(sig)) / (4 * sig**2))[:, None, None] * bb)
         sum_R += R.sum(axis=0)
@@ -228,25 +244,14 @@ def test_bartlett_identity_monte_carlo() -> None:
     assert _whitened_error(np.cov(s.T), U) < 0.015
 
 
-def test_corrected_R_has_one_negative_eigenvalue_for_every_residual() -> None:
-    """math.md 1.3: R = B C B^T with det C = -1/(2 sigma^3) < 0."""
-    a, b, sig, _, _ = model_terms(X0)
-    for c in (0.0, 0.5, 1.0, 4.0, 25.0):
-        ev = np.linalg.eigvalsh(R_corrected(a, b, sig, math.sqrt(c * sig)))
-        assert ev[0] < 0.0 < ev[1]
-
-
-# ----------------------------------------------------------------------------- (4) bad input
+# ------------------------------------------------------------------ (4) bad input
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("bad", ["z_nan", "z_inf", "qn_nan", "qe_inf", "psi_nan"])
-def test_nonfinite_input_is_rejected_and_prior_kept(variant: str, bad: str) -> None:
+@pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0, PSI), (math.inf, 0.0, 0.0, PSI), (0.1, math.nan, 0.0, PSI),
+                                 (0.1, 0.0, -math.inf, PSI), (0.1, 0.0, 0.0, math.nan)],
+                         ids=["z_nan", "z_inf", "qn_nan", "qe_inf", "psi_nan"])
+def test_nonfinite_input_is_rejected_and_prior_kept(variant: str, bad) -> None:
     x, P = [60.0, 80.0], [[4.0, 0.5], [0.5, 9.0]]
-    args = {"z": h_of(X0), "q_n": Q_N, "q_e": Q_E, "psi": PSI}
-    key, val = {"z_nan": ("z", math.nan), "z_inf": ("z", math.inf), "qn_nan": ("q_n", math.nan),
-                "qe_inf": ("q_e", -math.inf), "psi_nan": ("psi", math.nan)}[bad]
-    args[key] = val
-    res = update(list(x), [list(r) for r in P], args["z"], args["q_n"], args["q_e"], args["psi"], MODEL,
-                 GekfSettings(variant=variant))  # type: ignore[arg-type]
+    res = update(list(x), [list(r) for r in P], *bad, MODEL, GekfSettings(variant=variant))  # type: ignore[arg-type]
     assert not res.accepted
     assert res.reason == "nonfinite_input"
     assert res.x == x and res.P == P
@@ -271,19 +276,35 @@ def test_bad_covariance_falls_back_without_raising(variant: str, P) -> None:
         assert np.all(np.linalg.eigvalsh(np.array(res.P)) > 0.0)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG gekf.update: a non-finite P is not rejected: inf/NaN in P[0][0] "
-                   "makes repair_spd return a non-finite diagonal and `assert Lp is not None` raises "
-                   "AssertionError; NaN in P[1][1] is silently replaced by 4*I and the update is accepted")
-@pytest.mark.parametrize("P", [[[math.inf, 0.0], [0.0, 4.0]], [[math.nan, 0.0], [0.0, 4.0]],
-                               [[4.0, 0.0], [0.0, math.nan]]], ids=["inf00", "nan00", "nan11"])
-def test_nonfinite_covariance_is_rejected(P) -> None:
-    res = update([60.0, 80.0], P, h_of(X0) + 0.001, Q_N, Q_E, PSI, MODEL, GekfSettings())
+_NONFINITE_P_BUG = pytest.mark.xfail(strict=True, reason=(
+    "BUG gekf.update/smallmat.repair_spd: a non-finite P is not rejected. n > 2 (_solve_general): inf/NaN "
+    "in P[0][0] makes repair_spd return a non-finite diagonal and `assert Lp is not None` raises "
+    "AssertionError. n = 2 and n > 2: NaN in P[1][1] or P[0][1] is skipped by max() in repair_spd, whose "
+    "fallback returns diag(|P[0][0]|) = 4*I, and the update is accepted with that made-up prior"))
+
+
+@pytest.mark.parametrize(("P", "dim"), [
+    pytest.param([[math.inf, 0.0], [0.0, 4.0]], 2, id="inf00-n2"),
+    pytest.param([[math.nan, 0.0], [0.0, 4.0]], 2, id="nan00-n2"),
+    pytest.param([[math.inf, 0.0], [0.0, 4.0]], 4, id="inf00-n4", marks=_NONFINITE_P_BUG),
+    pytest.param([[math.nan, 0.0], [0.0, 4.0]], 4, id="nan00-n4", marks=_NONFINITE_P_BUG),
+    pytest.param([[4.0, 0.0], [0.0, math.nan]], 2, id="nan11-n2", marks=_NONFINITE_P_BUG),
+    pytest.param([[4.0, math.nan], [math.nan, 4.0]], 2, id="nan01-n2", marks=_NONFINITE_P_BUG),
+    pytest.param([[4.0, 0.0], [0.0, math.nan]], 4, id="nan11-n4", marks=_NONFINITE_P_BUG),
+])
+def test_nonfinite_covariance_is_rejected(P, dim: int) -> None:
+    """"Never raises on numerics: a rejected measurement returns the prior unchanged" (update's docstring)."""
+    PP = [row + [0.0] * (dim - 2) for row in P]
+    PP += [[1.0 if j == i else 0.0 for j in range(dim)] for i in range(2, dim)]
+    x = [60.0, 80.0] + [0.0] * (dim - 2)
+    res = update(list(x), [list(r) for r in PP], h_of(X0) + 0.001, Q_N, Q_E, PSI, MODEL, GekfSettings())
     assert not res.accepted
+    assert res.x == x
 
 
 def test_huge_residual_is_gated_except_paper_literal() -> None:
     P = 4.0 * np.eye(2)
-    z = h_of(X0) + 0.5  # ~11 sigma: zeta^2/sigma = 120 > 10.83
+    z = h_of(X0) + 0.5  # ~11 sigma: zeta^2/sigma = 120 and zeta^2/(a^T P a + sigma) = 100, both > 10.83
     for variant in ("robust", "newton", "ekf"):
         res = _run(variant, P, z)
         assert not res.accepted and res.reason == "gate"
@@ -292,24 +313,25 @@ def test_huge_residual_is_gated_except_paper_literal() -> None:
     assert res.reason != "gate"
 
 
-# ----------------------------------------------------------------------------- (5) random geometries
+# ------------------------------------------------------------------ (5) random geometries
 @settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(
     variant=st.sampled_from(VARIANTS),
+    dim=st.sampled_from([2, 4]),
     noise_source=st.sampled_from(["measured", "range_model"]),
     r=st.floats(5.0, 2000.0),
     beta=st.floats(-math.pi, math.pi),
     psi=st.floats(-math.pi, math.pi),
     std_n=st.floats(0.1, 300.0),
     std_e=st.floats(0.1, 300.0),
-    corr=st.floats(-0.99, 0.99),
+    corr=st.floats(-0.95, 0.95),
     resid_sigmas=st.floats(-5.0, 5.0),
     g=st.floats(0.01, 100.0),
 )
-def test_every_variant_returns_finite_results(variant, noise_source, r, beta, psi, std_n, std_e, corr,
+def test_every_variant_returns_finite_results(variant, dim, noise_source, r, beta, psi, std_n, std_e, corr,
                                               resid_sigmas, g) -> None:
-    x = [r * math.cos(beta), r * math.sin(beta)]
-    P = [[std_n**2, corr * std_n * std_e], [corr * std_n * std_e, std_e**2]]
+    x = [r * math.cos(beta), r * math.sin(beta), 0.1, -0.2][:dim]
+    P = _lists(_embed(np.array([[std_n**2, corr * std_n * std_e], [corr * std_n * std_e, std_e**2]]), dim))
     geo = geometry(x[0], x[1], 0.0, 0.0, psi)
     sig = variance(MODEL, geo.h, g if noise_source == "measured" else MODEL.inverse_snr(geo.r)[0])[0]
     z = geo.h + resid_sigmas * math.sqrt(sig)

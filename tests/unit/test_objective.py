@@ -70,7 +70,7 @@ def test_gradient_matches_finite_differences(variance_info: str, inside_standoff
         fd = _fd_grads(x_n, x_e, poses, st)
         scale = np.abs(fd).max()
         err = np.abs(g - fd)
-        assert np.all(err <= 1e-5 * np.abs(fd) + 1e-8 * scale), (poses, g, fd, err / np.maximum(np.abs(fd), 1e-300))
+        assert np.all(err <= 1e-5 * np.abs(fd) + 1e-8 * scale), (poses, g, fd)
         assert np.linalg.norm(g - fd) <= 1e-5 * np.linalg.norm(fd)
 
 
@@ -97,7 +97,7 @@ def _hand_sigma(nm: NoiseModel, r: float, h: float = 0.0) -> float:
 
 
 def _broadside_pose(x_n: float, x_e: float, r: float, phi: float) -> tuple[float, float, float]:
-    """On the circle of radius r at angular position phi, heading so that the source is at starboard broadside."""
+    """On the circle of radius r at angular position phi, the source at starboard broadside."""
     return (x_n + r * math.cos(phi), x_e + r * math.sin(phi), phi + math.pi / 2)  # LOS phi + pi, gamma = pi/2
 
 
@@ -112,13 +112,15 @@ def test_information_two_sensors_at_broadside_matches_closed_form(noise: str) ->
         u = information(x_n, x_e, poses, ObjectiveSettings(noise=nm, variance_info="none"), with_prior=False)
         assert u[0] * u[2] - u[1] ** 2 == pytest.approx(closed, rel=1e-10)  # exact without the variance term
         # at broadside tau = 0: full and radial coincide
-        u = information(x_n, x_e, poses, ObjectiveSettings(noise=nm, variance_info="radial"), with_prior=False)
-        uf = information(x_n, x_e, poses, ObjectiveSettings(noise=nm, variance_info="full"), with_prior=False)
+        u = information(x_n, x_e, poses, ObjectiveSettings(noise=nm, variance_info="radial"), False)
+        uf = information(x_n, x_e, poses, ObjectiveSettings(noise=nm, variance_info="full"), False)
         assert uf == pytest.approx(u, rel=1e-12)
         if sep == math.pi / 2:
-            # U_i = n n^T/(sigma r^2) + beta l l^T, beta = 1/2 (d ln sigma/dr)^2; orthogonal LOS: (alpha + beta) I
+            # U_i = n n^T/(sigma r^2) + beta l l^T, beta = 1/2 (d ln sigma/dr)^2; orthogonal LOS:
+            # U = (alpha + beta) I
             d = 1e-3
-            beta = 0.5 * ((math.log(_hand_sigma(nm, r + d)) - math.log(_hand_sigma(nm, r - d))) / (2 * d)) ** 2
+            dlns = (math.log(_hand_sigma(nm, r + d)) - math.log(_hand_sigma(nm, r - d))) / (2 * d)
+            beta = 0.5 * dlns**2
             alpha = 1.0 / (s * r * r)
             assert u[0] * u[2] - u[1] ** 2 == pytest.approx(closed * (1 + beta / alpha) ** 2, rel=1e-7)
             assert 0.0 < beta / alpha < 0.01  # the variance term is a small correction (~2 sigma)
@@ -137,8 +139,9 @@ def test_ln_j_is_minimized_at_right_angle_separation(variance_info: str, noise: 
                            standoff_m=0.0, circulation_weight=0.0)
     x_n, x_e, r, phi1 = -40.0, 25.0, 80.0, -1.1
     seps = np.linspace(0.05, math.pi - 0.05, 3001)
-    lnj = np.array([evaluate(x_n, x_e, [_broadside_pose(x_n, x_e, r, phi1), _broadside_pose(x_n, x_e, r, phi1 + d)],
-                             st).ln_j for d in seps])
+    first = _broadside_pose(x_n, x_e, r, phi1)
+    lnj = np.array([evaluate(x_n, x_e, [first, _broadside_pose(x_n, x_e, r, phi1 + d)], st).ln_j
+                    for d in seps])
     best = seps[np.argmin(lnj)]
     assert abs(best - math.pi / 2) <= (seps[1] - seps[0])
     np.testing.assert_allclose(lnj, lnj[::-1], rtol=0, atol=1e-9)  # symmetric about pi/2

@@ -103,5 +103,6 @@ def test_helpers_match_numpy() -> None:
     np.testing.assert_allclose(np.array(sm.matvec(_lists(A), list(v))), A @ v, rtol=1e-13)
     assert sm.quad(_lists(A), list(v)) == pytest.approx(float(v @ A @ v), rel=1e-12)
     M = sm.outer_sum([(2.0, list(u), list(v)), (-0.5, list(v), list(v))], 4)
-    np.testing.assert_allclose(np.array(M), 2.0 * np.outer(u, v) - 0.5 * np.outer(v, v), rtol=1e-13, atol=1e-15)
+    expected = 2.0 * np.outer(u, v) - 0.5 * np.outer(v, v)
+    np.testing.assert_allclose(np.array(M), expected, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(np.array(sm.symmetrize(_lists(A))), 0.5 * (A + A.T), rtol=1e-15)

@@ -11,7 +11,8 @@ on the negative log-likelihood ``l = 1/2 ln sigma + zeta^2/(2 sigma)`` plus the 
 
 Variants (math.md 1.4):
 
-* ``robust`` (default): Fisher scoring ``A = P^-1 + U``, chi-square gate (99.9 %), the
+* ``robust`` (default): Fisher scoring ``A = P^-1 + U``, chi-square gate (99.9 %) on the
+  innovation ``zeta^2/(a^T P a + sigma)``, the
   variance part of the score clipped at ``zeta^2/sigma <= 4``, and plain-EKF warm-up
   (``b = 0``) until the prior is informative (position std <= 10 m and range std <= 0.1 r).
 * ``newton``: the same safeguards with ``A = P^-1 + R``; falls back to U if not positive definite.
@@ -98,7 +99,9 @@ def update(
     S_innov = sm.quad(P, a) + sigma
     loglik = -0.5 * (math.log(2.0 * math.pi * S_innov) + zeta * zeta / S_innov)
     c = zeta * zeta / sigma
-    if variant != "paper_literal" and c > settings.gate_chi2:
+    # chi-square gate on the innovation: its variance is a^T P a + sigma, not sigma alone
+    # (with a weak prior, a sigma-only gate rejects most bearings until the prior lines up)
+    if variant != "paper_literal" and zeta * zeta / S_innov > settings.gate_chi2:
         return UpdateResult(x, P, False, "gate", zeta, sigma, S_innov, loglik, "none")
     if variant == "ekf":
         b = [0.0] * n
@@ -116,37 +119,83 @@ def update(
     # score s (4b)
     ks = (1.0 - c_v) * 0.5 * inv_s
     score = [-(zeta * inv_s) * a[i] + ks * b[i] for i in range(n)]
-    U = sm.outer_sum([(inv_s, a, a), (0.5 * inv_s * inv_s, b, b)], n)
+    # R's coefficients for a a^T, (a b^T + b a^T) and b b^T (4c): corrected (newton) or as printed
+    if variant in ("newton", "paper_literal") and (b[0] != 0.0 or b[1] != 0.0):
+        if variant == "newton":
+            rc: tuple[float, float, float] | None = (inv_s, zeta_v * inv_s * inv_s, (c_v - 0.5) * inv_s * inv_s)
+        else:
+            kb = (zeta * zeta * inv_s + 1.0 / math.log(sigma)) * 0.25 * inv_s * inv_s
+            rc = (inv_s, 0.5 * zeta * inv_s * inv_s, kb)
+    else:
+        rc = None
+    uc = (inv_s, 0.5 * inv_s * inv_s)  # U = uc0 a a^T + uc1 b b^T  (4e)
+    if n == 2:
+        solved = _solve_2x2(P, a, b, score, uc, rc)
+    else:
+        solved = _solve_general(P, a, b, score, uc, rc, n)
+    if solved is None:
+        return _reject(x, P, "singular_information")
+    dx, P_new, step = solved
+    x_new = [x[i] - dx[i] for i in range(n)]
+    if not all(math.isfinite(v) for v in x_new) or not all(math.isfinite(v) for row in P_new for v in row):
+        return _reject(x, P, "nonfinite_result")
+    return UpdateResult(x_new, P_new, True, "ok", zeta, sigma, S_innov, loglik, step)
+
+
+def _solve_2x2(P: list[list[float]], a: list[float], b: list[float], score: list[float],
+               uc: tuple[float, float], rc: tuple[float, float, float] | None
+               ) -> tuple[list[float], list[list[float]], str] | None:
+    """Closed-form 2x2 version of ``_solve_general`` (the filter's hot path)."""
+    p11, p12, p22 = P[0][0], 0.5 * (P[0][1] + P[1][0]), P[1][1]
+    det = p11 * p22 - p12 * p12
+    if not (p11 > 0.0 and det > 0.0 and math.isfinite(det)):
+        Q = sm.repair_spd(P)
+        p11, p12, p22 = Q[0][0], Q[0][1], Q[1][1]
+        det = p11 * p22 - p12 * p12
+    i11, i12, i22 = p22 / det, -p12 / det, p11 / det  # P^-1
+    a0, a1, b0, b1 = a[0], a[1], b[0], b[1]
+    f11 = i11 + uc[0] * a0 * a0 + uc[1] * b0 * b0
+    f12 = i12 + uc[0] * a0 * a1 + uc[1] * b0 * b1
+    f22 = i22 + uc[0] * a1 * a1 + uc[1] * b1 * b1
+    fdet = f11 * f22 - f12 * f12
+    if not (f11 > 0.0 and fdet > 0.0 and math.isfinite(fdet)):
+        return None
+    s11, s12, s22, sdet, step = f11, f12, f22, fdet, "fisher"
+    if rc is not None:
+        n11 = i11 + rc[0] * a0 * a0 + 2.0 * rc[1] * a0 * b0 + rc[2] * b0 * b0
+        n12 = i12 + rc[0] * a0 * a1 + rc[1] * (a0 * b1 + b0 * a1) + rc[2] * b0 * b1
+        n22 = i22 + rc[0] * a1 * a1 + 2.0 * rc[1] * a1 * b1 + rc[2] * b1 * b1
+        ndet = n11 * n22 - n12 * n12
+        if n11 > 0.0 and ndet > 0.0:
+            s11, s12, s22, sdet, step = n11, n12, n22, ndet, "newton"
+    g0, g1 = score
+    dx = [(s22 * g0 - s12 * g1) / sdet, (s11 * g1 - s12 * g0) / sdet]
+    P_new = [[f22 / fdet, -f12 / fdet], [-f12 / fdet, f11 / fdet]]
+    return dx, P_new, step
+
+
+def _solve_general(P: list[list[float]], a: list[float], b: list[float], score: list[float],
+                   uc: tuple[float, float], rc: tuple[float, float, float] | None, n: int
+                   ) -> tuple[list[float], list[list[float]], str] | None:
+    """dx = A^-1 s with A = P^-1 + U (Fisher) or P^-1 + R (Newton, when positive definite),
+    and P+ = (P^-1 + U)^-1 (4a, 4d), by Cholesky solves (math.md 1.4)."""
+    U = sm.outer_sum([(uc[0], a, a), (uc[1], b, b)], n)
     Lp = sm.cholesky(P)
     if Lp is None:
         P = sm.repair_spd(P)
         Lp = sm.cholesky(P)
         assert Lp is not None
     Pinv = sm.chol_inverse(Lp)
-    info = sm.add(Pinv, U)
-    L_info = sm.cholesky(info)
+    L_info = sm.cholesky(sm.add(Pinv, U))
     if L_info is None:
-        return _reject(x, P, "singular_information")
-    step = "fisher"
-    L_step = L_info
-    if variant in ("newton", "paper_literal") and any(bi != 0.0 for bi in b):
-        if variant == "newton":
-            R = sm.outer_sum(
-                [(inv_s, a, a), (zeta_v * inv_s * inv_s, a, b), (zeta_v * inv_s * inv_s, b, a),
-                 ((c_v - 0.5) * inv_s * inv_s, b, b)], n)
-        else:
-            kb = (zeta * zeta * inv_s + 1.0 / math.log(sigma)) * 0.25 * inv_s * inv_s
-            kx = 0.5 * zeta * inv_s * inv_s
-            R = sm.outer_sum([(inv_s, a, a), (kx, a, b), (kx, b, a), (kb, b, b)], n)
+        return None
+    L_step, step = L_info, "fisher"
+    if rc is not None:
+        R = sm.outer_sum([(rc[0], a, a), (rc[1], a, b), (rc[1], b, a), (rc[2], b, b)], n)
         L_newton = sm.cholesky(sm.add(Pinv, R))
         if L_newton is not None:
             L_step, step = L_newton, "newton"
-    dx = sm.chol_solve(L_step, score)
-    x_new = [x[i] - dx[i] for i in range(n)]
-    P_new = sm.chol_inverse(L_info)
-    if not all(math.isfinite(v) for v in x_new) or not all(math.isfinite(v) for row in P_new for v in row):
-        return _reject(x, P, "nonfinite_result")
-    return UpdateResult(x_new, P_new, True, "ok", zeta, sigma, S_innov, loglik, step)
+    return sm.chol_solve(L_step, score), sm.chol_inverse(L_info), step
 
 
 def _reject(x: list[float], P: list[list[float]], reason: str) -> UpdateResult:

@@ -88,15 +88,26 @@ class MirrorTracker:
         return bool(self.hypotheses)
 
     def best(self) -> Hypothesis | None:
+        """The resolved side's hypothesis, or the more likely one while unresolved."""
         if not self.hypotheses:
             return None
+        if self.resolved_side:
+            for hyp in self.hypotheses:
+                if hyp.side == self.resolved_side:
+                    return hyp
         return max(self.hypotheses, key=lambda hyp: hyp.log_likelihood)
 
+    def other(self) -> Hypothesis | None:
+        best = self.best()
+        rest = [h for h in self.hypotheses if h is not best]
+        return rest[0] if rest else None
+
     def llr(self) -> float:
-        if len(self.hypotheses) < 2:
+        """Log-likelihood ratio of the reported hypothesis over its mirror (inf if none)."""
+        best, other = self.best(), self.other()
+        if best is None or other is None:
             return math.inf
-        a, b = self.hypotheses
-        return abs(a.log_likelihood - b.log_likelihood)
+        return best.log_likelihood - other.log_likelihood
 
     # ------------------------------------------------------------------ filter
     def predict(self, t_s: float) -> None:
@@ -184,19 +195,41 @@ class MirrorTracker:
         return sum(negative_log_likelihood(x, b.z, b.q_n, b.q_e, b.psi, self.noise, b.g) for b in self.memory)
 
     def try_resolve_by_turns(self) -> bool:
+        """Resolve the side, or reverse an earlier decision, by the likelihood ratio.
+
+        The mirror hypothesis is kept after a decision (a two-component Gaussian sum): a
+        side picked early on a poor range guess is reversed when the mirror's likelihood
+        overtakes it by the same ratio. The ratio is capped so that a reversal never has
+        to overcome an unbounded lead."""
         if len(self.hypotheses) < 2:
             return False
+        a, b = self.hypotheses
+        cap = self.cfg.llr_cap
+        if a.log_likelihood - b.log_likelihood > cap:
+            b.log_likelihood = a.log_likelihood - cap
+        elif b.log_likelihood - a.log_likelihood > cap:
+            a.log_likelihood = b.log_likelihood - cap
         if min(h.updates for h in self.hypotheses) < self.cfg.min_updates_to_resolve:
             return False
         if self.turn_span_rad < self.cfg.resolve_min_turn_rad:
             return False  # without a turn the mirror images predict the same bearings
-        if self.llr() < self.cfg.resolve_llr:
+        if self.resolved_side:
+            if self.llr() > -self.cfg.resolve_llr:
+                return False
+            other = self.other()
+            assert other is not None
+            self._keep(other, "own_turns_reversal")
+            return True
+        if abs(a.log_likelihood - b.log_likelihood) < self.cfg.resolve_llr:
             return False
-        self._keep(self.best(), "own_turns")  # type: ignore[arg-type]
+        self._keep(max(self.hypotheses, key=lambda h: h.log_likelihood), "own_turns")
         return True
 
     def _keep(self, hyp: Hypothesis, how: str) -> None:
-        self.hypotheses = [hyp]
+        """Report ``hyp``'s side from now on (the mirror stays as a shadow hypothesis)."""
+        other = [h for h in self.hypotheses if h is not hyp]
+        if other and other[0].log_likelihood > hyp.log_likelihood:
+            hyp.log_likelihood = other[0].log_likelihood  # a teammate's word: start level
         self.resolved_side = hyp.side
         self.resolved_how = how
 
@@ -217,7 +250,7 @@ class MirrorTracker:
         A resolved teammate estimate consistent with one mirror hypothesis only resolves
         the side first; then the gate drops mirror-side and outlying estimates."""
         resolved_by: int | None = None
-        if len(self.hypotheses) == 2:
+        if len(self.hypotheses) == 2 and not self.resolved_side:
             for est in estimates:
                 if not est.side_resolved:
                     continue
@@ -233,7 +266,7 @@ class MirrorTracker:
             return FusionOutcome((), tuple(e.sender for e in estimates), 0.0, resolved_by)
         used, dropped = [], []
         for est in estimates:
-            if len(self.hypotheses) == 2 or self._distance(own, est) > self.cfg.fusion_gate_sigma:
+            if not self.resolved_side or self._distance(own, est) > self.cfg.fusion_gate_sigma:
                 dropped.append(est.sender)  # unresolved own side: averaging could mix mirror images
             else:
                 used.append(est)
@@ -263,7 +296,7 @@ class MirrorTracker:
             return 0
         own.x = list(best_est.x) + own.x[2:]
         own.P = [[2.0 * best_est.P[0][0], 2.0 * best_est.P[0][1]], [2.0 * best_est.P[1][0], 2.0 * best_est.P[1][1]]]
-        if len(self.hypotheses) == 2:
+        if not self.resolved_side:
             self._keep(own, "teammate")
         self.adoptions += 1
         return best_id

@@ -29,6 +29,7 @@ from drivers.hydrophone_array.protocol import (
     INT16_FULL_SCALE,
     ArrayDatagram,
     DataFlags,
+    ProtocolError,
     SampleFormat,
     decode_datagram,
     encode_datagram,
@@ -191,13 +192,22 @@ class ArrayFaults:
     clock_jump_ns: int = 500_000_000
 
 
+def _try_decode(raw: bytes) -> ArrayDatagram | None:
+    try:
+        return decode_datagram(raw)
+    except ProtocolError:
+        return None
+
+
 FAULT_COUNTERS = ("dropped", "gaps", "gap_datagrams", "reordered", "duplicated", "crc_errors", "garbage",
                   "stuck", "clock_jumps")
 
 
 def apply_faults(datagrams: Sequence[bytes], faults: ArrayFaults,
                  rng: np.random.Generator) -> tuple[list[bytes], dict[str, int]]:
-    """The stream as the host would receive it, and how many of each fault were injected."""
+    """The stream as the host would receive it, and how many of each fault were injected.
+    Sample-level faults (stuck channel, clock jump) re-encode each datagram; input that is
+    not a valid datagram passes through them unchanged."""
     n = {k: 0 for k in FAULT_COUNTERS}
     out: list[bytes] = []
     held: bytes | None = None
@@ -209,8 +219,8 @@ def apply_faults(datagrams: Sequence[bytes], faults: ArrayFaults,
             offset_ns += faults.clock_jump_ns
             n["clock_jumps"] += 1
         data = raw
-        if offset_ns or faults.stuck_channel is not None:
-            d = decode_datagram(raw)
+        d = _try_decode(raw) if offset_ns or faults.stuck_channel is not None else None
+        if d is not None:
             iq = d.iq.copy()
             if faults.stuck_channel is not None and faults.stuck_channel < d.channels:
                 stuck = iq[0, faults.stuck_channel] if stuck is None else stuck
