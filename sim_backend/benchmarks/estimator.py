@@ -8,8 +8,12 @@ sensor every second. The source's along-track position is drawn per run, so ever
 has its own geometry. Bearings follow the ambiguous model (math.md 2.1) at the TRUE
 geometry, ``z = h(x) + v``, ``v ~ N(0, sigma(x))`` with the filter's own noise law
 (``ArrayConfig(snr_ref_db=0).noise_model()``: sigma ~ (0.9 deg)^2 at 144 m broadside);
-a value beyond endfire is folded back as the world does. The prior is
-``N(x + e0, P0)``, ``e0 ~ N(0, P0)``, ``P0 = (60 m)^2 I``. Both sensors' bearings go
+a value beyond endfire is folded back as the world does. The filter starts as cotrack's
+tracker does (``MirrorTracker.start`` with the default ``TrackerConfig``; the side is given,
+since this benchmark is about the update, not the mirror logic): at the first bearing of
+the lead sensor, on the range guess (150 m) along it, with 80 m of range and 10 m of
+cross-range standard deviation. A diagnosis row starts it instead from math.md 1.4's
+``N(x + e0, (60 m)^2 I)``, ``e0 ~ N(0, (60 m)^2 I)``. Both sensors' bearings go
 sequentially into ONE filter (a centralized estimate) for every variant (robust, newton,
 paper_literal, ekf) and every noise source: ``measured`` gives the filter the true inverse
 SNR of each bearing, ``range_model`` lets it use g(r) at its own estimate. All eight
@@ -21,9 +25,10 @@ and the per-trajectory bound of math.md 6.2 for a static source (F = I, Q = 0):
 ``J_K = P0^-1 + sum_k sum_i U_i(x_true)``, bound = ``sqrt(mean_runs tr J_K^-1)``. With
 ``measured`` the variance carries no information about x, so ``U = a a^T/sigma``; with
 ``range_model`` the full ``U = a a^T/sigma + b b^T/(2 sigma^2)`` (``objective.information``
-with variance_info "none" / "full"). Diagnosis rows: robust with the chi-square gate on
-``zeta^2/S``, ``S = a^T P a + sigma`` (emulated here), and with no gate; gekf gates on
-``zeta^2/sigma`` (math.md 1.4), which rejects most bearings while the prior is weak.
+with variance_info "none" / "full"). The gate is on the innovation, ``zeta^2/(a^T P a +
+sigma)``; math.md 1.4's pseudo-code gates on ``zeta^2/sigma``, which with a weak prior
+rejects most bearings until the prior happens to line up (an earlier version of this
+benchmark measured 51/100 robust divergences that way).
 
 Cost: microseconds per ``RandomWalkSource.predict`` + ``gekf.update`` (robust, measured
 SNR, informed prior) against a plain-float 2-state EKF written inline here, timed with
@@ -39,7 +44,7 @@ from typing import Literal
 import numpy as np
 
 from hal.linux.clock import HostStopwatch
-from vehicle.config.vehicle_config import ArrayConfig
+from vehicle.config.vehicle_config import ArrayConfig, TrackerConfig
 from vehicle.control.objective import ObjectiveSettings, information
 from vehicle.estimation.bearing_model import NoiseModel, geometry, variance
 from vehicle.estimation.gekf import CHI2_1_999, GekfSettings, NoiseSource, Variant, update
@@ -68,6 +73,7 @@ Shot = tuple[float, float, float, float, float]
 class Run:
     x_true: tuple[float, float]
     x0: tuple[float, float]
+    P0: tuple[float, float, float]  # (p_NN, p_NE, p_EE)
     shots: list[list[Shot]]  # per step, per sensor
 
 
@@ -91,7 +97,21 @@ def sensor_poses(steps: int, path: Path) -> list[list[tuple[float, float, float]
     return out
 
 
-def draw_runs(runs: int, seed: int, steps: int, path: Path, model: NoiseModel) -> list[Run]:
+def tracker_prior(shot: Shot, x_true: tuple[float, float]) -> tuple[tuple[float, float], tuple[float, float, float]]:
+    """The prior ``MirrorTracker.start`` builds from a first bearing, on the true side."""
+    z, q_n, q_e, psi, _g = shot
+    side = 1.0 if wrap_pi(math.atan2(x_true[1] - q_e, x_true[0] - q_n) - psi) >= 0.0 else -1.0
+    tc = TrackerConfig()
+    beta = psi + side * (z + HALF_PI)
+    ln, le = math.cos(beta), math.sin(beta)
+    sr, sc = tc.initial_range_std_m, tc.initial_cross_std_m
+    x0 = (q_n + tc.initial_range_m * ln, q_e + tc.initial_range_m * le)
+    p_nn = sr * sr * ln * ln + sc * sc * le * le
+    p_ee = sr * sr * le * le + sc * sc * ln * ln
+    return x0, (p_nn, (sr * sr - sc * sc) * ln * le, p_ee)
+
+
+def draw_runs(runs: int, seed: int, steps: int, path: Path, model: NoiseModel, prior: str = "tracker") -> list[Run]:
     rng = np.random.default_rng(seed)
     poses = sensor_poses(steps, path)
     leg = steps * SPEED_MPS
@@ -113,15 +133,20 @@ def draw_runs(runs: int, seed: int, steps: int, path: Path, model: NoiseModel) -
                     z = -math.pi - z
                 row.append((z, q_n, q_e, psi, g))
             shots.append(row)
-        out.append(Run(x_true, (x_true[0] + float(e0[0]), x_true[1] + float(e0[1])), shots))
+        if prior == "tracker":
+            x0, P0 = tracker_prior(shots[0][0], x_true)
+        else:
+            x0, P0 = (x_true[0] + float(e0[0]), x_true[1] + float(e0[1])), (PRIOR_STD_M**2, 0.0, PRIOR_STD_M**2)
+        out.append(Run(x_true, x0, P0, shots))
     return out
 
 
 def trace_bound(run: Run, model: NoiseModel, full: bool) -> float:
     """tr J_K^-1, J_K = P0^-1 + sum_k sum_i U_i(x_true) (math.md 6.2, static source)."""
     st = ObjectiveSettings(noise=model, variance_info="full" if full else "none", prior_std_m=PRIOR_STD_M)
-    j11 = j22 = 1.0 / PRIOR_STD_M**2
-    j12 = 0.0
+    p11, p12, p22 = run.P0
+    pdet = p11 * p22 - p12 * p12
+    j11, j12, j22 = p22 / pdet, -p12 / pdet, p11 / pdet
     for row in run.shots:
         u = information(run.x_true[0], run.x_true[1], [(s[1], s[2], s[3]) for s in row], st, with_prior=False)
         j11 += u[0]
@@ -138,26 +163,20 @@ class Outcome:
     gated_per_run: float
 
 
-def filter_runs(runs: list[Run], model: NoiseModel, settings: GekfSettings, s_gate: bool = False) -> Outcome:
-    """Every run through one filter. ``s_gate`` (diagnosis): call ``update`` ungated and drop
-    a bearing whose innovation fails the chi-square gate on the innovation variance
-    ``S = a^T P a + sigma`` instead of on ``sigma`` alone; identical to gating before the update."""
+def filter_runs(runs: list[Run], model: NoiseModel, settings: GekfSettings) -> Outcome:
+    """Every run through one filter, from its own prior."""
     src = RandomWalkSource(q_m2_per_s=0.0)
     measured = settings.noise_source == "measured"
     sq: list[float] = []
     nees: list[float] = []
     diverged = gated = 0
-    p0 = PRIOR_STD_M**2
     for run in runs:
         x = list(run.x0)
-        P = [[p0, 0.0], [0.0, p0]]
+        P = [[run.P0[0], run.P0[1]], [run.P0[1], run.P0[2]]]
         for row in run.shots:
             x, P = src.predict(x, P, 1.0)
             for z, q_n, q_e, psi, g in row:
                 res = update(x, P, z, q_n, q_e, psi, model, settings, g if measured else None)
-                if s_gate and res.accepted and res.zeta * res.zeta > CHI2_1_999 * res.innovation_var:
-                    gated += 1
-                    continue
                 if res.accepted:
                     x, P = res.x, res.P
                 elif res.reason == "gate":
@@ -196,7 +215,7 @@ def _ekf_inline(x_n: float, x_e: float, p11: float, p12: float, p22: float, z: f
     pa_n = p11 * a_n + p12 * a_e
     pa_e = p12 * a_n + p22 * a_e
     S = a_n * pa_n + a_e * pa_e + sigma
-    if zeta * zeta / sigma > CHI2_1_999:
+    if zeta * zeta / S > CHI2_1_999:  # the same innovation gate as the GEKF
         return x_n, x_e, p11, p12, p22
     k_n = pa_n / S
     k_e = pa_e / S
@@ -257,8 +276,8 @@ def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight
         f"  bearings 1 Hz per sensor, ambiguous model at the true geometry, sigma(x_true) = "
         f"({math.degrees(math.sqrt(sigma_b)):.2f} deg)^2 at {RANGE_M:.0f} m broadside (snr_ref_db = "
         f"{SNR_REF_DB:g}, eps = {model.eps:g}, floor {math.degrees(math.sqrt(model.sigma0_rad2)):.1f} deg)",
-        f"  prior N(x_true + e0, P0), e0 ~ N(0, P0), P0 = ({PRIOR_STD_M:.0f} m)^2 I; both sensors fed "
-        "sequentially into one centralized filter",
+        "  prior: cotrack's tracker start (first bearing, 150 m range guess, std 80 m range x 10 m cross);"
+        " both sensors fed sequentially into one centralized filter",
         f"  diverged: final error > {DIVERGED_M:.0f} m; RMSE, median NEES (consistent: 1.39) over the others",
         "  bound: sqrt(mean_runs tr J_K^-1), J_K = P0^-1 + sum_k sum_i U_i(x_true); U = a a^T/sigma for "
         "measured, full U = a a^T/sigma + b b^T/(2 sigma^2) for range_model",
@@ -278,15 +297,18 @@ def run(runs: int = 100, seed: int = 1, steps: int = 200, path: Path = "straight
     lines += [f"target: robust has 0 divergences and RMSE <= {TARGET_RATIO} x bound (both noise sources): "
               f"{verdict}",
               "",
-              "diagnosis, robust with the gate changed: gekf gates on zeta^2/sigma (math.md 1.4); "
-              "S-gate: on zeta^2/(a^T P a + sigma)"]
+              f"diagnosis: math.md 1.4's prior N(x_true + e0, ({PRIOR_STD_M:.0f} m)^2 I), e0 ~ N(0, (60 m)^2 I);"
+              " and robust without its gate"]
+    gaussian = draw_runs(runs, seed, steps, path, model, prior="gaussian")
     for ns in NOISE_SOURCES:
-        bound = bounds[ns == "range_model"]
+        gb = math.sqrt(sum(trace_bound(r, model, ns == "range_model") for r in gaussian) / max(1, len(gaussian)))
+        for variant in ("robust", "paper_literal"):
+            out = filter_runs(gaussian, model, GekfSettings(variant=variant, noise_source=ns))
+            lines.append(_row(f"{variant[:9]} N(60m)", ns, out, gb, runs))
         ungated = GekfSettings(variant="robust", noise_source=ns, gate_chi2=math.inf)
-        lines.append(_row("robust S-gate", ns, filter_runs(drawn, model, ungated, s_gate=True), bound, runs))
-        lines.append(_row("robust no gate", ns, filter_runs(drawn, model, ungated), bound, runs))
+        lines.append(_row("robust no gate", ns, filter_runs(drawn, model, ungated), bounds[ns == "range_model"], runs))
     mc_s = watch.elapsed_s()
-    updates = (len(VARIANTS) + 2) * len(NOISE_SOURCES) * runs * steps * 2
+    updates = (len(VARIANTS) + 3) * len(NOISE_SOURCES) * runs * steps * 2
     gekf_us, ekf_us = time_predict_update_us(timing_calls)
     lines += [
         f"Monte Carlo wall time {mc_s:.1f} s for {updates} updates "

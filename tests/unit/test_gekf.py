@@ -246,12 +246,14 @@ def test_bartlett_identity_monte_carlo() -> None:
 
 # ------------------------------------------------------------------ (4) bad input
 @pytest.mark.parametrize("variant", VARIANTS)
-@pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0, PSI), (math.inf, 0.0, 0.0, PSI), (0.1, math.nan, 0.0, PSI),
+@pytest.mark.parametrize("bad", [(math.nan, 0, 0, PSI), (math.inf, 0.0, 0.0, PSI), (0.1, math.nan, 0.0, PSI),
                                  (0.1, 0.0, -math.inf, PSI), (0.1, 0.0, 0.0, math.nan)],
                          ids=["z_nan", "z_inf", "qn_nan", "qe_inf", "psi_nan"])
-def test_nonfinite_input_is_rejected_and_prior_kept(variant: str, bad) -> None:
+def test_nonfinite_input_is_rejected_and_prior_kept(variant: str, bad: tuple[float, ...]) -> None:
     x, P = [60.0, 80.0], [[4.0, 0.5], [0.5, 9.0]]
-    res = update(list(x), [list(r) for r in P], *bad, MODEL, GekfSettings(variant=variant))  # type: ignore[arg-type]
+    z, q_n, q_e, psi = bad
+    res = update(list(x), [list(r) for r in P], z, q_n, q_e, psi, MODEL,
+                 GekfSettings(variant=variant))  # type: ignore[arg-type]
     assert not res.accepted
     assert res.reason == "nonfinite_input"
     assert res.x == x and res.P == P
