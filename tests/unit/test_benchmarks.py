@@ -13,7 +13,7 @@ def test_estimator_table_has_every_configuration() -> None:
     for variant in estimator.VARIANTS:
         for ns in estimator.NOISE_SOURCES:
             assert (variant, ns) in labelled, (variant, ns)
-    for label in ("S-gate", "no gate", "target:", "plain-float 2-state EKF", "GEKF robust", "bound"):
+    for label in ("N(60m)", "no gate", "target:", "plain-float 2-state EKF", "GEKF robust", "bound"):
         assert label in table, label
 
 

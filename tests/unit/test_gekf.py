@@ -278,21 +278,14 @@ def test_bad_covariance_falls_back_without_raising(variant: str, P) -> None:
         assert np.all(np.linalg.eigvalsh(np.array(res.P)) > 0.0)
 
 
-_NONFINITE_P_BUG = pytest.mark.xfail(strict=True, reason=(
-    "BUG gekf.update/smallmat.repair_spd: a non-finite P is not rejected. n > 2 (_solve_general): inf/NaN "
-    "in P[0][0] makes repair_spd return a non-finite diagonal and `assert Lp is not None` raises "
-    "AssertionError. n = 2 and n > 2: NaN in P[1][1] or P[0][1] is skipped by max() in repair_spd, whose "
-    "fallback returns diag(|P[0][0]|) = 4*I, and the update is accepted with that made-up prior"))
-
-
 @pytest.mark.parametrize(("P", "dim"), [
     pytest.param([[math.inf, 0.0], [0.0, 4.0]], 2, id="inf00-n2"),
     pytest.param([[math.nan, 0.0], [0.0, 4.0]], 2, id="nan00-n2"),
-    pytest.param([[math.inf, 0.0], [0.0, 4.0]], 4, id="inf00-n4", marks=_NONFINITE_P_BUG),
-    pytest.param([[math.nan, 0.0], [0.0, 4.0]], 4, id="nan00-n4", marks=_NONFINITE_P_BUG),
-    pytest.param([[4.0, 0.0], [0.0, math.nan]], 2, id="nan11-n2", marks=_NONFINITE_P_BUG),
-    pytest.param([[4.0, math.nan], [math.nan, 4.0]], 2, id="nan01-n2", marks=_NONFINITE_P_BUG),
-    pytest.param([[4.0, 0.0], [0.0, math.nan]], 4, id="nan11-n4", marks=_NONFINITE_P_BUG),
+    pytest.param([[math.inf, 0.0], [0.0, 4.0]], 4, id="inf00-n4"),
+    pytest.param([[math.nan, 0.0], [0.0, 4.0]], 4, id="nan00-n4"),
+    pytest.param([[4.0, 0.0], [0.0, math.nan]], 2, id="nan11-n2"),
+    pytest.param([[4.0, math.nan], [math.nan, 4.0]], 2, id="nan01-n2"),
+    pytest.param([[4.0, 0.0], [0.0, math.nan]], 4, id="nan11-n4"),
 ])
 def test_nonfinite_covariance_is_rejected(P, dim: int) -> None:
     """"Never raises on numerics: a rejected measurement returns the prior unchanged" (update's docstring)."""

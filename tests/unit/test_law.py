@@ -84,12 +84,6 @@ def test_vehicle_heading_at_the_source_turns(circulation: float) -> None:
             assert math.copysign(1.0, cmds[0][1]) == math.copysign(1.0, off)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "law.GradientLaw: with the paper's cost (circulation_weight = 0) a lone vehicle exactly on the "
-    "array axis is an exact equilibrium: by symmetry g_psi = 0 and the across-track gradient is 0, "
-    "so G = 0 and the curvature floor (meant to turn it 'smoothly downhill' off a heading maximum) "
-    "gives step = 0; yaw rate ~1e-15. Heading straight at the source it never turns to broadside; "
-    "heading straight away it keeps opening the range at v_min"))
 @pytest.mark.parametrize("src_n", [150.0, -150.0], ids=["bow", "stern"])
 def test_lone_vehicle_on_the_array_axis_turns_without_circulation(src_n: float) -> None:
     cmds, _ = _law(circulation_weight=0.0).commands(src_n, 0.0, 0.0, [(0.0, 0.0, 0.0, 1.0, 0.0)])

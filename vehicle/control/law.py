@@ -18,7 +18,9 @@ term is steep near the standoff radius and J's own gradient is faint far away, a
 fixed Gamma would chatter in the first case and stall in the second. Where the cost is
 not convex in heading (``kappa_psi <= 0``, e.g. heading straight away from the source)
 the curvature is floored at half of what the lookahead term alone can contribute
-(``L |g_p| / 2``) plus ``kappa_0``, which turns the vehicle smoothly downhill.
+(``L |g_p| / 2``) plus ``kappa_0``, which turns the vehicle smoothly downhill; exactly on a
+heading maximum (the source dead ahead or astern, where the gradient vanishes by
+symmetry) the vehicle turns to starboard.
 
 The standoff term of the cost starts ``standoff_margin_m`` outside the configured
 standoff radius (plus a bounded multiple of the estimate's uncertainty) and is soft:
@@ -43,7 +45,7 @@ from vehicle.estimation.bearing_model import NoiseModel
 
 CommandPair = tuple[float, float]  # (speed_mps, yaw_rate_rad_s)
 HEADING_FD_RAD = 0.02
-MIN_CURVATURE = 1e-9
+TIE_GRADIENT = 1e-9
 
 
 class ControlLaw(Protocol):
@@ -93,7 +95,10 @@ class GradientLaw:
             # floor: half the curvature the lookahead term alone can have, so a saddle or a
             # maximum in heading gives a bounded, smooth turn instead of a bang-bang one
             floor = 0.5 * ahead * math.hypot(g[0], g[1]) + c.min_heading_curvature
-            step = -G / max(curvature, floor)
+            if curvature < 0.0 and abs(G) < TIE_GRADIENT:
+                step = c.max_heading_step_rad  # exactly on a heading maximum (e.g. the array axis): go starboard
+            else:
+                step = -G / max(curvature, floor)
             step = max(-c.max_heading_step_rad, min(c.max_heading_step_rad, step))
             rate = max(-c.yaw_rate_max_rad_s, min(c.yaw_rate_max_rad_s, step / c.heading_time_constant_s))
             out.append((speed, rate))

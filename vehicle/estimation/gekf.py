@@ -84,6 +84,8 @@ def update(
     variant = settings.variant
     if not (math.isfinite(z) and math.isfinite(q_n) and math.isfinite(q_e) and math.isfinite(psi)):
         return _reject(x, P, "nonfinite_input")
+    if not (all(math.isfinite(v) for v in x) and all(math.isfinite(v) for row in P for v in row)):
+        return _reject(x, P, "nonfinite_prior")
     geo = geometry(x[0], x[1], q_n, q_e, psi, ambiguous)
     if settings.noise_source == "measured" and g_measured is not None:
         if not (g_measured > 0.0 and math.isfinite(g_measured)):

@@ -154,6 +154,10 @@ class MirrorTracker:
                 accepted += 1
             elif reason == "ok":
                 reason = res.reason
+        if reason == "nonfinite_prior":  # cannot happen by arithmetic; recover rather than stay stuck
+            self.start(t_s, z, q_n, q_e, psi)
+            self.restarts += 1
+            return "restart"
         if accepted:
             self.turn_span_rad = max(self.turn_span_rad, abs(wrap_pi(psi - self.psi_start)))
         self.memory.append(StoredBearing(z, g_measured, q_n, q_e, psi))
