@@ -9,6 +9,7 @@ registers ``sim``, ``scenario``, ``plot`` and ``benchmark``. A flight install wi
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -50,3 +51,19 @@ def config_error_exit(exc: ConfigError) -> int:
     """A bad config or scenario: one line naming file, key, expected and found; status 2."""
     print(f"cotrack: error: {exc}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def dispatch_by_kind(command: str, table: dict[str, str], argv: list[str]) -> int:
+    """``cotrack COMMAND KIND ...``: hand the rest of the line to ``table[KIND]``'s ``main``
+    (imported only then, so a build without that device kind still lists the others)."""
+    kinds = ",".join(sorted(table))
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in table:
+        print(f"usage: cotrack {command} {{{kinds}}} [options]   ('cotrack {command} KIND --help' for the options)",
+              file=sys.stderr)
+        return 0 if argv and argv[0] in ("-h", "--help") else EXIT_USAGE
+    try:
+        module = importlib.import_module(table[argv[0]])
+    except ImportError as exc:
+        print(f"cotrack: error: no {command} for {argv[0]!r} in this build ({exc})", file=sys.stderr)
+        return EXIT_USAGE
+    return int(module.main(argv[1:]))

@@ -143,12 +143,12 @@ class VehicleNode:
         estimates = self._absorb_packets(now)
         if self.tracker.started and estimates:
             self.tracker.predict(now)
-            llr = self.tracker.llr()
-            llr = llr if math.isfinite(llr) else 0.0
             out = self.tracker.fuse(estimates)
-            if out.resolved_by is not None or (out.adopted_from and self.tracker.resolved_how == "teammate"
-                                               and self.tracker.resolved_side and llr):
-                self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(now, self.tracker.resolved_side, "teammate", llr))
+            if out.resolved_by is not None or out.adopted_from:
+                llr = self.tracker.llr()
+                self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(now, self.tracker.resolved_side,
+                                                                 self.tracker.resolved_how,
+                                                                 llr if math.isfinite(llr) else 0.0))
             if out.senders:
                 self.fusion_events += 1
             self.bus.publish(T.FUSION, T.FusionEvent(now, out.senders, out.rejected, out.shift_m, out.adopted_from))

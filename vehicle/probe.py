@@ -4,10 +4,7 @@ kind's probe lives beside its driver (``drivers/<kind>/probe.py``, function ``ma
 
 from __future__ import annotations
 
-import importlib
-import sys
-
-from vehicle.commands import Command
+from vehicle.commands import Command, dispatch_by_kind
 
 PROBES = {
     "array": "drivers.hydrophone_array.probe",
@@ -16,16 +13,7 @@ PROBES = {
 
 
 def _main(argv: list[str]) -> int:
-    if not argv or argv[0] in ("-h", "--help") or argv[0] not in PROBES:
-        print(f"usage: cotrack probe {{{','.join(sorted(PROBES))}}} URI [options]   "
-              "('cotrack probe KIND --help' for the options)", file=sys.stderr)
-        return 0 if argv and argv[0] in ("-h", "--help") else 2
-    try:
-        module = importlib.import_module(PROBES[argv[0]])
-    except ImportError as exc:
-        print(f"cotrack: error: no probe for {argv[0]!r} in this build ({exc})", file=sys.stderr)
-        return 2
-    return int(module.main(argv[1:]))
+    return dispatch_by_kind("probe", PROBES, argv)
 
 
 COMMAND = Command("probe", "print what a device's real driver decodes: " + ", ".join(sorted(PROBES)), _main)

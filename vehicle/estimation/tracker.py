@@ -276,6 +276,8 @@ class MirrorTracker:
                 used.append(est)
         if not used:
             adopted = self._maybe_adopt([e for e in estimates if e.side_resolved])
+            if adopted and resolved_by is None and self.resolved_how == "teammate":
+                resolved_by = adopted
             return FusionOutcome((), tuple(dropped), 0.0, resolved_by, adopted)
         k = 1.0 / (1 + len(used))
         new = [k * (own.x[i] + sum(e.x[i] for e in used)) for i in range(len(own.x))]
@@ -302,5 +304,7 @@ class MirrorTracker:
         own.P = [[2.0 * best_est.P[0][0], 2.0 * best_est.P[0][1]], [2.0 * best_est.P[1][0], 2.0 * best_est.P[1][1]]]
         if not self.resolved_side:
             self._keep(own, "teammate")
+        else:
+            self.resolved_how = "teammate_reacquired"
         self.adoptions += 1
         return best_id
