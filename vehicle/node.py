@@ -52,6 +52,7 @@ class VehicleNode:
         scheduler.on(T.GPS, self.nav.on_gps)
         scheduler.on(T.BEARING, self.on_bearing)
         scheduler.on(T.MODEM_RX, self.link.on_frame)
+        scheduler.on(T.RANGE, self.on_range)
         scheduler.every(cfg.navigation.period_s, self.nav.step, "navigation")
         scheduler.every(cfg.control.period_s, self.control_step, "control", phase_s=cfg.control.period_s)
         clock = bus.clock
@@ -94,6 +95,15 @@ class VehicleNode:
                                                              self.tracker.resolved_how, abs(self.tracker.llr())))
 
     # ------------------------------------------------------------------ comms
+    def on_range(self, r: T.Range) -> None:
+        """A range to a teammate corrects its copy (math.md 4.2); it arrives right after the
+        packet it was measured on, whose correction runs at the next control step."""
+        nav = self.bus.latest(T.NAV)
+        if nav is None or not is_finite(r.range_m, r.variance_m2) or r.vehicle_id == self.cfg.id:
+            self.rejected["range"] = self.rejected.get("range", 0) + 1
+            return
+        self.observer.correct_range(r.vehicle_id, nav.north_m, nav.east_m, r.range_m)
+
     def send_state(self) -> None:
         nav = self.bus.latest(T.NAV)
         if nav is None:

@@ -35,6 +35,7 @@ class TeamObserver:
         self.dyn = dynamics
         self.copies: dict[int, Copy] = {}
         self.corrections = 0
+        self.range_corrections = 0
 
     def init_copy(self, vehicle_id: int, state: State, t_s: float) -> None:
         self.copies[vehicle_id] = Copy(vehicle_id, state, t_s)
@@ -69,6 +70,23 @@ class TeamObserver:
         if t < t_to_s:
             state = propagate(state, state[3], state[4], t_to_s - t, self.dyn)
         return state
+
+    def correct_range(self, vehicle_id: int, own_n: float, own_e: float, range_m: float) -> bool:
+        """A measured range to a teammate (e.g. the modem's one-way travel time): one gradient
+        step on ``1/2 (|d| - rho)^2``, ``d = q_hat_j - q_i`` (math.md 4.2). Returns False if
+        there is no copy of that teammate yet or the geometry is degenerate."""
+        c = self.copies.get(vehicle_id)
+        if c is None or not (range_m >= 0.0):
+            return False
+        n, e, psi, v, w = c.state
+        dn, de = n - own_n, e - own_e
+        d = (dn * dn + de * de) ** 0.5
+        if d < 1e-6:
+            return False
+        k = self.cfg.range_gain * (d - range_m) / d
+        c.state = (n - k * dn, e - k * de, psi, v, w)
+        self.range_corrections += 1
+        return True
 
     def correct(self, vehicle_id: int, reported: State, stamp_s: float, now_s: float) -> State:
         """A packet from ``vehicle_id``: returns the corrected copy (also stored)."""

@@ -149,3 +149,15 @@ def test_gain_one_half_with_a_delayed_packet_moves_halfway_to_the_replayed_state
     m = [0.5 * (copy[i] + truth[-1][i]) for i in range(5)]
     mid: State = (m[0], m[1], copy[2] - 0.5 * dpsi, m[3], m[4])
     assert _err(out, mid) < 1e-9
+
+
+def test_range_correction_moves_the_copy_along_the_line_of_sight() -> None:
+    obs = TeamObserver(ObserverConfig(range_gain=0.5), Dynamics())
+    obs.init_copy(2, (30.0, 40.0, 1.0, 1.2, 0.01), 0.0)  # 50 m from the origin
+    assert obs.correct_range(2, 0.0, 0.0, 60.0)
+    n, e, psi, v, w = obs.copies[2].state
+    assert math.hypot(n, e) == pytest.approx(55.0)  # half of the 10 m discrepancy
+    assert math.atan2(e, n) == pytest.approx(math.atan2(40.0, 30.0))  # along the line of sight
+    assert (psi, v, w) == (1.0, 1.2, 0.01)
+    assert not obs.correct_range(3, 0.0, 0.0, 60.0)  # no copy of vehicle 3
+    assert not obs.correct_range(2, 0.0, 0.0, float("nan"))

@@ -114,6 +114,8 @@ class ControlConfig:
 class ObserverConfig:
     gain: float = param(1.0, lo=0.01, hi=1.0, help="correction gain T Gamma_o in (0, 1]; 1 resets the copy")
     history_s: float = param(600.0, unit="s", lo=1.0, hi=86400.0, help="controls kept to propagate late packets")
+    range_gain: float = param(0.5, lo=0.0, hi=1.0,
+                              help="gradient step gain of a measured range on a teammate copy (gamma_rho)")
 
 
 @dataclass(frozen=True)
