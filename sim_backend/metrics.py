@@ -133,7 +133,8 @@ def compute_metrics(log_path: Path, duration_s: float, standoff_m: float) -> dic
         "min_standoff_m": min_range,
         "standoff_m": standoff_m,
         "packets_sent": sent,
-        "packets_received": received,
+        "packets_received": received,  # receptions: a broadcast packet can be received by every teammate
+        "packet_delivery_ratio": received / (sent * (len(ids) - 1)) if sent and len(ids) > 1 else math.nan,
         "fusion_events": {str(v): fusion.get(v, 0) for v in ids},
         "packet_bytes": PACKET_BYTES,
         "track_start_s": first_track,

@@ -27,7 +27,7 @@ def test_claytor_lake_reproduces_the_field_result(seed: int, tmp_path: Path) -> 
     m = _run("claytor-lake", seed, tmp_path)
     assert acceptance(m) == []
     assert m["packets_sent"] >= 170  # one packet per vehicle per 20 s over 1800 s
-    assert 0.55 <= m["packets_received"] / m["packets_sent"] <= 0.85  # about 30 % lost
+    assert 0.55 <= m["packet_delivery_ratio"] <= 0.85  # about 30 % lost
     assert all(n > 0 for n in m["fusion_events"].values())
 
 
@@ -35,3 +35,4 @@ def test_claytor_lake_reproduces_the_field_result(seed: int, tmp_path: Path) -> 
 def test_triad_spreads_three_lines_of_sight(seed: int, tmp_path: Path) -> None:
     m = _run("triad", seed, tmp_path)
     assert acceptance(m, min_separation_rad=math.radians(40.0), target_separation_rad=None) == []
+    assert 0.55 <= m["packet_delivery_ratio"] <= 0.85
