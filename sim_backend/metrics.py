@@ -28,6 +28,7 @@ def compute_metrics(log_path: Path, duration_s: float, standoff_m: float) -> dic
     speeds: dict[int, list[float]] = defaultdict(list)
     fusion: dict[int, int] = defaultdict(int)
     sent = received = 0
+    wire_bytes = 0
     phases: dict[int, list[tuple[float, str]]] = defaultdict(list)
     for rec in read_log(log_path):
         d = rec.data
@@ -49,6 +50,7 @@ def compute_metrics(log_path: Path, duration_s: float, standoff_m: float) -> dic
             fusion[vid] += 1
         elif rec.topic == "modem_tx":
             sent += 1
+            wire_bytes = max(wire_bytes, len(d["payload_hex"]) // 2)
         elif rec.topic == "packet_rx" and d["accepted"]:
             received += 1
         elif rec.topic == "mission":
@@ -136,7 +138,7 @@ def compute_metrics(log_path: Path, duration_s: float, standoff_m: float) -> dic
         "packets_received": received,  # receptions: a broadcast packet can be received by every teammate
         "packet_delivery_ratio": received / (sent * (len(ids) - 1)) if sent and len(ids) > 1 else math.nan,
         "fusion_events": {str(v): fusion.get(v, 0) for v in ids},
-        "packet_bytes": PACKET_BYTES,
+        "packet_bytes": wire_bytes or PACKET_BYTES,  # on the wire: state packet + authentication tag
         "track_start_s": first_track,
     }
 

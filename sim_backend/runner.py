@@ -4,9 +4,11 @@ here; a 30-minute mission takes seconds and the same seed gives the same log."""
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import io
 import sys
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -47,7 +49,7 @@ FIDELITIES = {"bearing": None, "signal": "sim_backend.devices.hydrophone_array.s
 
 
 class Simulation:
-    def __init__(self, scenario: Scenario, log: LogWriter | None, comms: str = "fast",
+    def __init__(self, scenario: Scenario, log: LogWriter | None, comms: str = "modem",
                  fidelity: str = "bearing") -> None:
         self.sc = scenario
         self.comms = comms
@@ -70,6 +72,9 @@ class Simulation:
         ws.every(1.0, self.world.gps, "gps")
         ws.every(1.0 / scenario.acoustics.bearing_rate_hz, self.world.bearings, "array", phase_s=0.5)
         ws.every(1.0, self.world.truth, "truth")
+        self.attachments: dict[str, Any] = {}  # what attach() modules keep (emulators, channels)
+        self._tmp = tempfile.TemporaryDirectory(prefix="cotrack-sim-")
+        key_file = scenario.vehicle.comms.key_file or self._team_key_file()
         overrides: dict[int, dict[str, str]] = {v.id: {} for v in scenario.vehicles}
         for level, table in ((comms, COMMS_LEVELS), (fidelity, FIDELITIES)):
             if level not in table:
@@ -81,12 +86,20 @@ class Simulation:
         self.vehicles = {}
         for v in scenario.vehicles:
             cfg = scenario.vehicle_config(v)
+            cfg = replace(cfg, comms=replace(cfg.comms, key_file=key_file))
             if overrides[v.id]:
                 cfg = replace(cfg, devices=replace(cfg.devices, **overrides[v.id]))
             self.vehicles[v.id] = build_vehicle(cfg, self.hal, self.buses[v.id], self.scheds[v.id], scenario.name)
         self.nodes: dict[int, VehicleNode] = {vid: veh.node for vid, veh in self.vehicles.items()}
         self.order: list[Scheduler] = [ws, *self.scheds.values()]
-        self.attachments: dict[str, Any] = {}  # what attach() modules keep (emulators, channels)
+
+    def _team_key_file(self) -> str:
+        """The team's shared key for the simulated mission: deterministic from the scenario's
+        name and seed (the same seed gives the same log), written as a real vehicle reads it."""
+        path = Path(self._tmp.name) / "team.key"
+        path.write_text(hashlib.sha256(f"cotrack team key: {self.sc.name}: {self.sc.seed}".encode()).hexdigest())
+        path.chmod(0o600)
+        return str(path)
 
     def run(self, progress: Callable[[float], None] | None = None) -> None:
         end = self.sc.duration_s
@@ -107,7 +120,7 @@ class Simulation:
                 next_report += 60.0
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True, comms: str = "fast",
+def run_scenario(scenario: Scenario, out_dir: Path | None, quiet: bool = True, comms: str = "modem",
                  fidelity: str = "bearing") -> RunResult:
     """Run one mission; with ``out_dir`` the log is written to ``out_dir/log.jsonl``."""
     log_path = None

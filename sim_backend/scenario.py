@@ -102,7 +102,7 @@ class Scenario:
         base = self.vehicle
         return replace(
             base, id=spec.id, team=[v.id for v in self.vehicles],
-            comms=replace(base.comms, interval_s=self.comms.interval_s),
+            comms=replace(base.comms, interval_s=self.comms.interval_s, sound_speed_mps=self.comms.sound_speed_mps),
             mission=replace(base.mission, transit_heading_rad=spec.heading_rad,
                             max_duration_s=min(base.mission.max_duration_s, self.duration_s)),
         )

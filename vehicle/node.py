@@ -15,7 +15,9 @@ import math
 from vehicle import topics as T
 from vehicle.bus import Bus
 from vehicle.comms import state_packet as sp
+from vehicle.comms.auth import PacketAuth, load_key
 from vehicle.comms.link import Link, TdmaSchedule
+from vehicle.comms.ranging import OwttRanging
 from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.control.law import ControlLaw, GradientLaw
 from vehicle.dynamics import Dynamics, State
@@ -43,7 +45,12 @@ class VehicleNode:
         self.law: ControlLaw = law or GradientLaw(cfg.control, self.noise)
         self.observer = TeamObserver(cfg.observer, self.dyn)
         self.mission = Mission(cfg.mission)
-        self.link = Link(bus, TdmaSchedule(cfg.comms.interval_s, tuple(cfg.team), cfg.id), cfg.comms.max_packet_age_s)
+        schedule = TdmaSchedule(cfg.comms.interval_s, tuple(cfg.team), cfg.id)
+        auth = None
+        if cfg.comms.key_file:
+            auth = PacketAuth(load_key(cfg.comms.key_file), cfg.comms.team_id, cfg.comms.replay_window_s)
+        self.link = Link(bus, schedule, cfg.comms.max_packet_age_s, auth=auth,
+                         ranging=OwttRanging(bus, schedule, cfg.comms.sound_speed_mps))
         self.teammate_tracking: dict[int, bool] = {}
         self.last_cmd = (0.0, 0.0)
         self.fusion_events = 0

@@ -181,12 +181,17 @@ class MissionState:
 @dataclass(frozen=True, slots=True)
 class ModemFrame:
     """Bytes for or from the acoustic modem. ``src``/``dest`` are modem addresses
-    (0 = broadcast); ``payload_hex`` is the frame, hex encoded for the log."""
+    (0 = broadcast); ``payload_hex`` is the frame, hex encoded for the log. A received frame
+    carries its time of arrival (UTC s) and whether the modem's clock was PPS-synchronized
+    then (``toa_synced``: only then does the TOA give a one-way travel time); a frame to
+    send, or one from the topic-level channel, has ``toa_utc_s = 0`` and no sync."""
 
     t_s: float
     src: int
     dest: int
     payload_hex: str
+    toa_utc_s: float = 0.0
+    toa_synced: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -17,6 +17,12 @@ calls by one ``commands`` per vehicle per control period (each ``commands`` also
 ``1 + vehicles`` objective evaluations, so those are inside its figure). The estimated shares are
 therefore upper bounds; "other" is what remains (world physics, scheduler, navigation,
 observer copies, comms).
+
+``fidelity="signal"`` runs the mission with the towed-array emulators and the real array
+driver (``sim_backend/devices/hydrophone_array``); the table then adds the per-datagram cost
+of the emulator (synthesis, int16 encoding, send) and of the driver chain (decode,
+reassembly, detector and beamformer), each timed alone on the mission's data format, and
+their share of the mission. Its target is ``TARGET_REALTIME_SIGNAL``.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import io
 import math
 from collections.abc import Callable
 from dataclasses import replace
+
+import numpy as np
 
 from hal.linux.clock import HostStopwatch
 from sim_backend.benchmarks.estimator import time_predict_update_us
@@ -38,6 +46,7 @@ from vehicle.dynamics import State
 from vehicle.log import LogWriter
 
 TARGET_REALTIME = 1000.0
+TARGET_REALTIME_SIGNAL = 50.0
 TARGET_UPDATE_US = 20.0
 CALLS = 5000
 
@@ -87,9 +96,52 @@ def component_costs_us(scenario: Scenario, calls: int = CALLS) -> dict[str, floa
     }
 
 
+def signal_costs_us(scenario: Scenario, datagrams: int = 400) -> dict[str, float]:
+    """Per datagram, us: the emulator (synthesize + encode + send) and the driver chain
+    (decode + reassembly + pipeline) at the driver's default data format, best of three."""
+    from drivers.hydrophone_array.config import ArrayDriverConfig
+    from drivers.hydrophone_array.protocol import decode_datagram
+    from drivers.hydrophone_array.reassembly import Reassembler
+    from sim_backend.clock import SimClock
+    from sim_backend.devices.hydrophone_array.emulator import ArrayEmulator, Truth
+    from sim_backend.devices.hydrophone_array.sim_setup import emulator_config
+    from sim_backend.streams import DatagramNet
+    from vehicle.acoustics.pipeline import BearingPipeline
+
+    array, drv = scenario.vehicle.array, ArrayDriverConfig()
+    net = DatagramNet()
+    sink = net.bind("sink", ("10.0.0.1", 5601))
+    sink.maxlen = datagrams + 1
+    clock = SimClock(scenario.start_utc_s)
+    emu = ArrayEmulator(emulator_config(array, 0.0), net.bind("array", ("10.0.0.2", 5601)), clock,
+                        np.random.default_rng(1), lambda r: -10.0 - 20.0 * math.log10(r / 100.0),
+                        dest=("10.0.0.1", 5601), streaming=True)
+    emu.observe(Truth(0.0, 0.0, 0.0, 0.0, 60.0, 30.0))
+    dt = emu.block / emu.rate_hz
+    watch = HostStopwatch()
+    best = {"emulate": math.inf, "driver": math.inf}
+    for _ in range(3):
+        sink.queue.clear()
+        watch.restart()
+        for _ in range(datagrams):
+            clock.set(clock.now_s() + dt)
+            emu.step(clock.now_s())
+        best["emulate"] = min(best["emulate"], watch.elapsed_s())
+        raw = [d for d, _ in sink.queue]
+        reasm, pipe = Reassembler(drv.block_samples), BearingPipeline(drv.pipeline(array))
+        watch.restart()
+        for d in raw:
+            for b in reasm.feed(decode_datagram(d)):
+                pipe.process(b.iq, b.rate_hz, b.lo_hz, b.t_s)
+        best["driver"] = min(best["driver"], watch.elapsed_s())
+    return {k: 1e6 * v / datagrams for k, v in best.items()}
+
+
 def run(scenario: str = "claytor-lake", repeats: int = 3, duration_s: float | None = None,
-        calls: int = CALLS) -> str:
-    """The sim-speed table as one printable string. ``duration_s`` shortens the mission."""
+        calls: int = CALLS, fidelity: str = "bearing", comms: str = "fast") -> str:
+    """The sim-speed table as one printable string. ``duration_s`` shortens the mission;
+    ``fidelity`` is the array's (``bearing`` or ``signal``) and ``comms`` the modem level
+    (``fast`` or ``modem``), see ``sim_backend.runner``."""
     sc = load_scenario(scenario)
     if duration_s is not None:
         sc = replace(sc, duration_s=duration_s)
@@ -98,7 +150,7 @@ def run(scenario: str = "claytor-lake", repeats: int = 3, duration_s: float | No
     result = None
     for _ in range(max(1, repeats)):
         watch.restart()
-        result = run_scenario(sc, out_dir=None)
+        result = run_scenario(sc, out_dir=None, fidelity=fidelity, comms=comms)
         best = min(best, watch.elapsed_s())
     assert result is not None
     rtf = sc.duration_s / best
@@ -113,14 +165,22 @@ def run(scenario: str = "claytor-lake", repeats: int = 3, duration_s: float | No
         ("GradientLaw.commands, 2 vehicles", costs["commands"], control_calls, "<= 1 per vehicle per period"),
         ("bus publish + log write", costs["publish"], publishes, "counted by the buses"),
     ]
+    target = TARGET_REALTIME_SIGNAL if fidelity == "signal" else TARGET_REALTIME
+    if fidelity == "signal":
+        sig = signal_costs_us(sc)
+        drivers = [v.drivers["array"] for v in result.sim.vehicles.values() if "array" in v.drivers]
+        n_dgram = sum(d.counters["datagrams_rx"] for d in drivers)
+        breakdown += [("array emulators (synth + encode)", sig["emulate"], n_dgram, "datagrams received"),
+                      ("array drivers (decode .. beamform)", sig["driver"], n_dgram, "datagrams received")]
     lines = [
         f"sim speed: scenario {sc.name!r}, {n_veh} vehicles, {sc.duration_s:.0f} s simulated, "
-        f"best of {max(1, repeats)} runs (HostStopwatch; log to io.StringIO)",
+        f"array fidelity {fidelity!r}, comms {comms!r}, best of {max(1, repeats)} runs "
+        "(HostStopwatch; log to io.StringIO)",
         f"{'quantity':<40}{'value':>14}",
         f"{'wall time of the mission':<40}{best:>12.3f} s",
         f"{'simulated duration':<40}{sc.duration_s:>12.0f} s",
         f"{'real-time factor':<40}{rtf:>12.0f} x",
-        f"target >= {TARGET_REALTIME:.0f} x real time: {'met' if rtf >= TARGET_REALTIME else 'NOT met'}",
+        f"target >= {target:.0f} x real time: {'met' if rtf >= target else 'NOT met'}",
         "",
         "cost per call (best of 3 batches)",
         f"{'component':<40}{'us/call':>10}",

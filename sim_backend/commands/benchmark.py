@@ -6,12 +6,14 @@ from __future__ import annotations
 import importlib
 import sys
 
+from sim_backend.runner import COMMS_LEVELS, FIDELITIES
 from vehicle.commands import Command, parser
 
 BENCHMARKS = {
     "sim-speed": ("sim_backend.benchmarks.sim_speed", "wall time and real-time factor of a mission; GEKF cost"),
     "estimator": ("sim_backend.benchmarks.estimator", "GEKF variants: RMSE, divergences, Cramer-Rao bound"),
     "beamformer": ("sim_backend.benchmarks.beamformer", "beamformers: RMSE / sqrt(CRB), processing cost"),
+    "comms": ("sim_backend.benchmarks.comms", "mission metrics against packet loss and send interval"),
 }
 
 
@@ -22,10 +24,16 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--runs", type=int, default=100, help="estimator: Monte Carlo runs")
     p.add_argument("--trials", type=int, default=300, help="beamformer: Monte Carlo trials per cell")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seeds", type=int, default=3, help="comms: seeds per cell")
+    p.add_argument("--fidelity", choices=sorted(FIDELITIES), default="bearing", help="sim-speed: array fidelity")
+    p.add_argument("--comms", choices=sorted(COMMS_LEVELS),
+                   help="comms level (default: fast for sim-speed, the core target; modem for comms)")
     a = p.parse_args(argv)
     mod = importlib.import_module(BENCHMARKS[a.name][0])
     if a.name == "sim-speed":
-        table = mod.run(scenario=a.scenario)
+        table = mod.run(scenario=a.scenario, fidelity=a.fidelity, comms=a.comms or "fast")
+    elif a.name == "comms":
+        table = mod.run(seeds=a.seeds, comms=a.comms or "modem")
     elif a.name == "estimator":
         table = mod.run(runs=a.runs, seed=a.seed)
     else:

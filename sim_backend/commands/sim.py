@@ -35,8 +35,9 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--vehicles", type=int, help="team size (extra vehicles start 10 m abeam of the last)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--out", type=Path, help="run directory (default: runs/NAME-sSEED)")
-    p.add_argument("--comms", choices=sorted(COMMS_LEVELS), default="fast",
-                   help="fast: state packets at topic level; modem: emulated Micromodems on the wire")
+    p.add_argument("--comms", choices=sorted(COMMS_LEVELS), default="modem",
+                   help="modem (default): emulated Micromodems on the wire, with OWTT ranging; "
+                        "fast: state packets at topic level (Monte Carlo)")
     p.add_argument("--fidelity", choices=sorted(FIDELITIES), default="bearing",
                    help="bearing: measurement-level array; signal: raw samples through the real driver")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")

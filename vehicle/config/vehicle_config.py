@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from drivers.hydrophone_array.config import ArrayDriverConfig
 from vehicle.config.schema import param
 from vehicle.estimation.bearing_model import NoiseModel
 
@@ -71,6 +72,9 @@ class TrackerConfig:
                                     help="a gated-out teammate estimate that explains the own recent bearings "
                                          "better by this much negative log-likelihood replaces the own")
     bearing_memory: int = param(30, lo=1, hi=10000, help="recent bearings kept for that test")
+    stale_estimate_s: float = param(60.0, unit="s", lo=1.0, hi=86400.0,
+                                    help="with no own bearing for this long, a gated-out resolved teammate "
+                                         "estimate replaces the own")
     min_range_m: float = param(3.0, unit="m", lo=0.0, hi=1000.0, help="estimates nearer the array are rejected")
 
 
@@ -122,6 +126,13 @@ class ObserverConfig:
 class CommsConfig:
     interval_s: float = param(20.0, unit="s", lo=1.0, hi=3600.0, help="each vehicle sends once per interval (TDMA)")
     max_packet_age_s: float = param(120.0, unit="s", lo=1.0, hi=3600.0, help="older packets are ignored")
+    team_id: int = param(1, lo=0, hi=65535, help="team id bound into every packet's authentication tag")
+    key_file: str = param("", help="team key (16+ bytes, raw or hex), not world-readable; empty: packets are not "
+                                   "authenticated (the simulation writes one)")
+    replay_window_s: float = param(120.0, unit="s", lo=1.0, hi=3600.0,
+                                   help="packets stamped farther than this from the own clock are refused")
+    sound_speed_mps: float = param(1480.0, unit="m/s", lo=1300.0, hi=1700.0,
+                                   help="sound speed for one-way travel-time ranging")
 
 
 @dataclass(frozen=True)
@@ -186,6 +197,8 @@ class VehicleConfig:
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig,
                                      metadata={"help": "motion model (observer copies)"})
     devices: DevicesConfig = field(default_factory=DevicesConfig, metadata={"help": "device URIs"})
+    array_driver: ArrayDriverConfig = field(default_factory=ArrayDriverConfig,
+                                            metadata={"help": "towed array driver (TWA1 protocol)"})
 
     def validate(self) -> tuple[str, str, Any] | None:
         if self.id not in self.team:

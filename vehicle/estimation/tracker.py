@@ -76,6 +76,7 @@ class MirrorTracker:
     restarts: int = 0
     psi_start: float = 0.0
     turn_span_rad: float = 0.0
+    last_update_t_s: float = -math.inf
     adoptions: int = 0
     memory: deque[StoredBearing] = field(default_factory=deque)
 
@@ -165,6 +166,7 @@ class MirrorTracker:
             self.memory.popleft()
         if accepted:
             self.updates += 1
+            self.last_update_t_s = t_s
             self.gated_in_a_row = 0
             reason = "ok"
         else:
@@ -290,14 +292,21 @@ class MirrorTracker:
         if it explains this vehicle's own recent bearings much better (by
         ``adopt_nll_margin``). Returns the teammate's id, or 0."""
         own = self.best()
-        if own is None or not candidates or len(self.memory) < self.cfg.bearing_memory // 2:
+        if own is None or not candidates:
             return 0
-        own_nll = self.memory_nll(own.x)
-        best_id, best_nll, best_est = 0, own_nll - self.cfg.adopt_nll_margin, None
-        for est in candidates:
-            nll = self.memory_nll(est.x)
-            if nll < best_nll:
-                best_id, best_nll, best_est = est.sender, nll, est
+        best_id, best_est = 0, None
+        now = self.t_s if self.t_s is not None else -math.inf
+        if now - self.last_update_t_s > self.cfg.stale_estimate_s:
+            # no own bearing for a while (out of detection range): the own estimate has no
+            # support left, a teammate's resolved one has; take the most certain of them
+            best_est = min(candidates, key=lambda e: e.P[0][0] + e.P[1][1])
+            best_id = best_est.sender
+        elif len(self.memory) >= self.cfg.bearing_memory // 2:
+            best_nll = self.memory_nll(own.x) - self.cfg.adopt_nll_margin
+            for est in candidates:
+                nll = self.memory_nll(est.x)
+                if nll < best_nll:
+                    best_id, best_nll, best_est = est.sender, nll, est
         if best_est is None:
             return 0
         own.x = list(best_est.x) + own.x[2:]

@@ -1,0 +1,435 @@
+"""WHOI Micro-Modem driver: an explicit state machine over a HAL byte stream (issue 4).
+
+Reference ``shared/reference/micromodem.md``; the pure layer is :mod:`.protocol`. States:
+``connect`` (open ``hal.devices.open_stream(uri)``) -> ``configure``: one command at a time,
+re-sent after ``command_timeout_s`` and given up after ``command_retries`` (goby: 5 s, 3, §6
+**[S]**): query ``SRC``, set ``SRC`` = ``cfg.id``, ``CST``, ``XST``, ``REV`` (echo must match, §2
+**[2]**), the clock 50-300 ms after a UTC second to the *next* second as goby does (§2 **[S]**),
+``SNV=1`` (§5 **[S]**) -> ``run``: one ``MODEM_TX`` frame per cycle, ``$CCCYC`` (rate 0, 1
+frame) -> ``$CACYC`` -> ``$CADRQ`` -> ``$CCTXD`` -> ``$CATXF`` (§3, §6 **[2]**) with sim-second
+timeouts; a lost echo re-sends ``$CCCYC``; a missing ``$CADRQ``, ``$CAERR`` or reboot restarts
+the cycle ``cycle_retries`` times, then the frame is given up (counted). ``$CACYC`` + ``$CARXD``
++ ``$CACST`` -> ``MODEM_RX`` ``ModemFrame`` with the TOA and whether the clock mode says
+PPS-synced (§5 **[S]**). :meth:`~MicromodemDriver.ping`: ``$CCMPC`` -> ``$CAMPR`` -> ``T.RANGE``
+"twoway". ``stale``: nothing heard for ``stale_after_s`` (``$CAREV`` comes every ~10 s):
+probe with ``$CCCFQ,SRC``; ``recover_after_s`` more -> ``recover``: back off (sim seconds,
+doubling), then reopen a failed port (any ``DeviceError``) or repeat the handshake.
+``$CAREV,..,INIT`` (reboot, §2 **[2]**) -> ``configure``.
+
+Every chunk read and line written goes to ``RAW`` (``rx``/``tx``); every bad line (splitter
+errors, checksums, fields, an empty ``$CARXD``) is counted by reason in the health counters and
+published on ``RAW`` as ``rejected:<reason>`` with its bytes; nothing from the device raises."""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import math
+import re
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.base import DriverBase, DriverState
+from drivers.micromodem import protocol as p
+from hal.hal import DeviceError, Hal
+from hal.streams import ByteStream
+from vehicle import topics as T
+from vehicle.bus import Bus
+
+RATE = 0  # FH-FSK: 1 frame of 32 bytes (§4 [2])
+MAX_FRAME_BYTES = 32
+TX_QUEUE_MAX = 8
+HEALTH_PERIOD_S = 10.0
+_HEX = re.compile(r"(?:[0-9A-Fa-f]{2})*")
+_BAD = ((p.NonAsciiError, "non_ascii"), (p.FramingError, "framing"), (p.ChecksumError, "checksum"),
+        (p.FieldCountError, "field_count"), (p.FieldValueError, "field_value"))
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """Timeouts and limits, sim seconds. Defaults from §6 **[S]** (goby) where it gives them."""
+
+    command_timeout_s: float = 5.0
+    command_retries: int = 3
+    drq_timeout_s: float = 12.0  # PPS wait + cycle-init on the air (< CTO 10 s) + margin
+    txf_timeout_s: float = 15.0
+    cycle_retries: int = 1
+    tx_max_age_s: float = 15.0
+    ping_timeout_s: float = 10.0
+    cst_wait_s: float = 1.0
+    stale_after_s: float = 30.0
+    recover_after_s: float = 60.0
+    backoff_initial_s: float = 1.0
+    backoff_max_s: float = 30.0
+    clock_window_s: tuple[float, float] = (0.05, 0.3)
+    sound_speed_mps: float = 1480.0
+    twoway_std_s: float = 2e-4
+
+
+@dataclass
+class _Request:
+    """A command awaiting its reply; ``build`` may return ``None`` for "not yet" (clock window)."""
+
+    name: str
+    build: Callable[[float], p.Sentence | None]
+    accept: Callable[[p.Sentence], bool]
+    timeout_s: float = 0.0  # 0: the command timeout
+    retries: int = -1  # -1: the command retries
+    tries: int = 0
+    deadline_s: float = math.inf
+
+
+@dataclass
+class _Cycle:
+    frame: T.ModemFrame
+    data: bytes
+    phase: str = "echo"  # echo -> drq -> txf
+    deadline_s: float = 0.0
+    echo_tries: int = 0
+    restarts: int = 0
+
+
+class MicromodemDriver(DriverBase):
+    """``modem_id``: the address to set (``None``: keep the modem's own ``SRC``)."""
+
+    def __init__(self, bus: Bus, hal: Hal, uri: str, modem_id: int | None,
+                 settings: DriverSettings | None = None, name: str = "modem") -> None:
+        super().__init__(name, bus)
+        self.hal = hal
+        self.uri = uri
+        self.modem_id = modem_id
+        self.settings = s = settings or DriverSettings()
+        self.poll_period_s = 0.05
+        self.stream: ByteStream | None = None
+        self.splitter = p.LineSplitter()
+        self.reported_src: int | None = None
+        self.firmware = ""
+        self.encoding: p.ClockModeEncoding | None = None
+        self._requests: deque[_Request] = deque()
+        self._txq: deque[tuple[T.ModemFrame, int]] = deque()  # (frame, restarts so far)
+        self._cycle: _Cycle | None = None
+        self._rx_frames: list[tuple[int, int, bytes]] = []
+        self._rx_deadline_s = math.inf
+        self._clock_for_s = 0.0
+        self._backoff_s = s.backoff_initial_s
+        self._reopen_at_s = self.last_rx_s = self._next_probe_s = self._next_health_s = bus.clock.now_s()
+
+    @property
+    def address(self) -> int:
+        return self.modem_id if self.modem_id is not None else (self.reported_src or 0)
+
+    def ping(self, dest: int) -> None:
+        """Queue a two-way ping to modem ``dest``: ``$CCMPC`` -> ``$CAMPR`` (§5 **[2]**), published as
+        a ``T.RANGE`` with method ``"twoway"``; a reply without a travel time is counted."""
+        st = self.settings
+
+        def accept(s: p.Sentence) -> bool:
+            if not (isinstance(s, p.PingReply) and s.dest == self.address and s.src == dest):
+                return False
+            self.count("ping_ok" if s.owtt_s is not None else "ping_no_travel_time")
+            if s.owtt_s is not None:
+                c, now = st.sound_speed_mps, self.bus.clock.now_s()
+                self.bus.publish(T.RANGE, T.Range(now, s.src, abs(s.owtt_s) * c, (c * st.twoway_std_s) ** 2, "twoway"))
+            return True
+
+        self._requests.append(_Request("ping", lambda _u: p.PingCommand(self.address, dest), accept,
+                                       st.ping_timeout_s, 0))
+
+    # ------------------------------------------------------------------ poll
+    def poll(self) -> None:
+        now = self.bus.clock.now_s()
+        try:
+            if self.stream is None and (self.state is DriverState.CONNECT or now >= self._reopen_at_s):
+                self._open(now)
+            elif self.state is DriverState.RECOVER and now >= self._reopen_at_s:
+                self._configure()  # the port is fine but the modem was silent: handshake again
+            data = self.stream.read(4096) if self.stream is not None else b""  # 19200 baud: < 100 B a poll
+            if data:
+                self.log_raw("rx", data)
+                self.last_rx_s = now
+                for ev in self.splitter.feed(data):
+                    self._on_event(ev, now)
+            if self.stream is not None:
+                self._advance(now)
+        except DeviceError as exc:
+            self._recover(now, f"device: {exc}", reopen=True)
+        if now >= self._next_health_s:
+            self._next_health_s = now + HEALTH_PERIOD_S
+            self.publish_health()
+
+    def _write(self, s: p.Sentence) -> None:
+        if self.stream is None:
+            return
+        self.stream.write(line := p.encode(s))
+        self.log_raw("tx", line)
+
+    def _open(self, now: float) -> None:
+        try:
+            self.stream = self.hal.devices.open_stream(self.uri)
+        except DeviceError:
+            self.count("open_failed")
+            self._schedule_reopen(now)
+            return self.set_state(DriverState.RECOVER)
+        self.splitter, self.last_rx_s = p.LineSplitter(), now
+        self._configure()
+
+    def _schedule_reopen(self, now: float) -> None:
+        self._reopen_at_s = now + self._backoff_s
+        self._backoff_s = min(2 * self._backoff_s, self.settings.backoff_max_s)
+
+    def _recover(self, now: float, reason: str, reopen: bool = False) -> None:
+        """Back off; then reopen the port (``reopen``: it failed) or repeat the handshake on it."""
+        self.count("recover")
+        if reopen and self.stream is not None:
+            with contextlib.suppress(DeviceError):
+                self.stream.close()
+            self.stream = None
+        self._abort_transactions()
+        self._requests.clear()
+        self._schedule_reopen(now)
+        self.set_state(DriverState.RECOVER, reason)
+
+    def _abort_transactions(self) -> None:
+        """Drop the cycle in progress (its frame goes back to the queue unless out of retries)."""
+        c = self._cycle
+        if c is not None and c.restarts < self.settings.cycle_retries:
+            self.count("tx_retry")
+            self._txq.appendleft((c.frame, c.restarts + 1))
+        self._cycle = None
+        self._flush_rx(None)
+
+    # ------------------------------------------------------------------ configuration
+    def _set(self, name: str, value: str) -> _Request:
+        return _Request(f"cfg_{name}", lambda _u: p.ConfigSet(name, value),
+                        lambda s: isinstance(s, p.ConfigValue) and s.name == name and s.value == value)
+
+    def _query_src(self) -> _Request:
+        def accept(s: p.Sentence) -> bool:
+            if isinstance(s, p.ConfigValue) and s.name == "SRC":
+                self.reported_src = int(s.value) if s.value.isdigit() else None
+                return True
+            return False
+
+        return _Request("query_src", lambda _u: p.ConfigQuery("SRC"), accept)
+
+    def _clock_request(self) -> _Request:
+        lo, hi = self.settings.clock_window_s
+
+        def build(utc: float) -> p.Sentence | None:
+            if not lo <= utc - math.floor(utc) <= hi:
+                return None
+            self._clock_for_s = math.floor(utc) + 1.0
+            return p.ClockSet(dt.datetime.fromtimestamp(self._clock_for_s, dt.UTC))
+
+        return _Request("clock", build, lambda s: isinstance(s, p.ClockValue)
+                        and abs(s.utc.timestamp() - self._clock_for_s) <= 1.0)
+
+    def _configure(self) -> None:
+        reqs = [self._query_src()]
+        if self.modem_id is not None:
+            reqs.append(self._set("SRC", str(self.modem_id)))
+        reqs += [self._set(n, "1") for n in ("CST", "XST", "REV")]
+        reqs += [self._clock_request(), self._set("SNV", "1")]
+        self._requests = deque(reqs)
+        self.set_state(DriverState.CONFIGURE)
+
+    def _service_request(self, now: float) -> None:
+        req = self._requests[0]
+        if req.deadline_s == math.inf:
+            sentence = req.build(self.bus.clock.utc_s())
+            if sentence is not None:
+                req.tries, req.deadline_s = req.tries + 1, now + (req.timeout_s or self.settings.command_timeout_s)
+                self._write(sentence)
+        elif now > req.deadline_s:
+            if req.tries <= (self.settings.command_retries if req.retries < 0 else req.retries):
+                self.count("command_retry")
+                req.deadline_s = math.inf
+            else:
+                self.count(f"give_up_{req.name}")
+                self._requests.popleft()
+                if self.state is DriverState.CONFIGURE:
+                    self._recover(now, f"no reply to {req.name}")
+
+    # ------------------------------------------------------------------ state machine
+    def _advance(self, now: float) -> None:
+        s = self.settings
+        if self._requests:
+            self._service_request(now)
+        if self.state is DriverState.CONFIGURE and not self._requests:
+            self._backoff_s = s.backoff_initial_s
+            self.set_state(DriverState.RUN)
+        for frame in self.bus.drain(T.MODEM_TX):
+            if len(self._txq) >= TX_QUEUE_MAX:
+                self._txq.popleft()
+                self.count("tx_queue_overflow")
+            self._txq.append((frame, 0))
+        if self.state not in (DriverState.RUN, DriverState.STALE):
+            return
+        silent_s = now - self.last_rx_s
+        if self.state is DriverState.RUN and silent_s > s.stale_after_s:
+            self.set_state(DriverState.STALE, "nothing heard")
+        if self.state is DriverState.STALE:
+            if silent_s > s.stale_after_s + s.recover_after_s:
+                return self._recover(now, "silent")
+            if not self._requests and now >= self._next_probe_s:
+                self._next_probe_s = now + s.stale_after_s / 3.0
+                self._requests.append(self._query_src())
+        self._service_cycle(now)
+        if self._rx_frames and now > self._rx_deadline_s:
+            self.count("rx_without_cst")
+            self._flush_rx(None)
+        if self._cycle is None and self._txq and not self._requests and self.state is DriverState.RUN:
+            self._start_cycle(now)
+
+    def _start_cycle(self, now: float) -> None:
+        frame, restarts = self._txq.popleft()
+        if now - frame.t_s > self.settings.tx_max_age_s:
+            self.count("tx_expired")
+            return
+        data = bytes.fromhex(frame.payload_hex) if _HEX.fullmatch(frame.payload_hex) else b""
+        if not 0 < len(data) <= MAX_FRAME_BYTES:
+            self.count("tx_bad_frame")
+            return
+        self._cycle = _Cycle(frame, data, restarts=restarts)
+        self._send_cycle_init(now)
+
+    def _send_cycle_init(self, now: float) -> None:
+        c = self._cycle
+        assert c is not None
+        c.phase, c.deadline_s, c.echo_tries = "echo", now + self.settings.command_timeout_s, c.echo_tries + 1
+        self._write(p.CycleInit(0, self.address, c.frame.dest, RATE, False, 1))
+
+    def _restart_cycle(self, now: float, reason: str) -> None:
+        c = self._cycle
+        assert c is not None
+        self.count(reason)
+        if c.restarts < self.settings.cycle_retries and now - c.frame.t_s <= self.settings.tx_max_age_s:
+            c.restarts, c.echo_tries = c.restarts + 1, 0
+            self.count("tx_retry")
+            self._send_cycle_init(now)
+        else:
+            self.count("tx_give_up")
+            self._cycle = None
+
+    def _service_cycle(self, now: float) -> None:
+        c = self._cycle
+        if c is None or now <= c.deadline_s:
+            return
+        if c.phase == "echo" and c.echo_tries <= self.settings.command_retries:
+            self.count("cacyc_timeout")
+            self._send_cycle_init(now)
+        elif c.phase in ("echo", "drq"):
+            self._restart_cycle(now, "drq_timeout" if c.phase == "drq" else "cacyc_give_up")
+        else:
+            self.counters.update(("txf_timeout", "tx_give_up"))
+            self._cycle = None
+
+    # ------------------------------------------------------------------ input
+    def _reject(self, reason: str, raw: bytes) -> None:
+        self.counters.update(("bad_lines", f"bad_{reason}"))
+        self.bus.publish(T.RAW, T.RawBytes(self.bus.clock.now_s(), self.name, f"rejected:{reason}", raw.hex()))
+
+    def _on_event(self, ev: p.SplitterEvent, now: float) -> None:
+        if isinstance(ev, p.LineError):
+            return self._reject(ev.kind.value, ev.raw)
+        try:
+            s = p.parse_sentence(ev.raw)
+        except p.ProtocolError as exc:
+            return self._reject(next((why for cls, why in _BAD if isinstance(exc, cls)), "protocol"), ev.raw)
+        self.count("lines")
+        if self.state is DriverState.STALE:
+            self.set_state(DriverState.RUN, "heard again")
+        if self._requests and self._requests[0].deadline_s != math.inf and self._requests[0].accept(s):
+            self._requests.popleft()
+        self._dispatch(s, now)
+
+    def _dispatch(self, s: p.Sentence, now: float) -> None:
+        c, st = self._cycle, self.settings
+        if isinstance(s, p.CycleInitReport):
+            if c is not None and (s.src, s.dest, s.rate, s.nframes) == (self.address, c.frame.dest, RATE, 1):
+                if c.phase == "echo":
+                    c.phase, c.deadline_s = "drq", now + st.drq_timeout_s
+                return
+            if s.src == self.address:
+                return self.count("unexpected_cacyc")
+            self._flush_rx(None)
+            self.count("rx_cycles")
+        elif isinstance(s, p.DataRequest):
+            if c is not None and c.phase in ("echo", "drq") and s.src == self.address:
+                if c.phase == "echo":
+                    self.count("cacyc_echo_missing")
+                self._write(p.TxData(self.address, c.frame.dest, False, c.data))
+                c.phase, c.deadline_s = "txf", now + st.txf_timeout_s
+            else:  # an uplink request or a stale one: "no data" ends it (§3)
+                self.count("unexpected_drq")
+                self._write(p.TxData(s.src, s.dest, s.ack, b""))
+        elif isinstance(s, p.TxFinished):
+            if c is not None and c.phase == "txf":
+                self.count("tx_ok")
+                self._cycle = None
+        elif isinstance(s, p.RxData):
+            if not s.data:
+                return self._reject("empty_rxd", p.encode(s))
+            self._rx_frames.append((s.src, s.dest, s.data))
+            self._rx_deadline_s = now + st.cst_wait_s
+        elif isinstance(s, p.CycleStats):
+            if self._rx_frames:
+                self._flush_rx(s)
+            elif s.mode == 2:
+                self.count("rx_packet_timeout")
+        elif isinstance(s, p.ModemMessage):
+            self.count(f"msg_{s.kind.replace(' ', '_').upper()}")
+            if self._rx_frames:
+                self._flush_rx(None)
+        elif isinstance(s, p.ModemError):
+            self.count(f"caerr_{s.module}")
+            if c is not None:
+                self._restart_cycle(now, "cycle_caerr")
+        elif isinstance(s, p.Revision):
+            self._on_revision(s, now)
+        elif isinstance(s, p.UnknownSentence):
+            self.count("unknown_sentences")
+
+    def _on_revision(self, s: p.Revision, now: float) -> None:
+        if s.version != self.firmware:
+            self.firmware = s.version
+            self.encoding = p.clock_mode_encoding_for(s.version)
+        if s.is_boot:
+            self.count("reboots")
+            self._abort_transactions()
+            return self._configure()
+        if self.state is DriverState.RUN and not self._requests:
+            utc_tod = self.bus.clock.utc_s() % 86400.0
+            diff = (s.time_of_day_s - utc_tod + 43200.0) % 86400.0 - 43200.0
+            if not -2.0 <= diff <= 1.0:
+                self.count("clock_mismatch")
+                self._requests.append(self._clock_request())
+
+    def _flush_rx(self, cst: p.CycleStats | None) -> None:
+        """Publish the frames received so far, with the TOA of ``cst`` when there is one."""
+        toa, synced = 0.0, False  # no $CACST: no time of arrival (ModemFrame's convention)
+        if cst is not None:
+            toa = _toa_utc(cst, self.bus.clock.utc_s())
+            synced = p.pps_owtt_from(cst, self.encoding).synced and cst.mode == 0
+        now = self.bus.clock.now_s()
+        for src, dest, data in self._rx_frames:
+            self.count("rx_frames")
+            self.bus.publish(T.MODEM_RX, T.ModemFrame(now, src, dest, data.hex(), toa, synced))
+        self._rx_frames, self._rx_deadline_s = [], math.inf
+
+
+def _toa_utc(cst: p.CycleStats, utc_now: float) -> float:
+    """TOA in UTC s: a version 6+ ``$CACST`` has the date; for MM1 take the day nearest ``utc_now``."""
+    if cst.toa_date is not None:
+        return dt.datetime.combine(cst.toa_date, dt.time(), dt.UTC).timestamp() + cst.toa_s
+    day = math.floor(utc_now / 86400.0) * 86400.0
+    return min((day + k * 86400.0 + cst.toa_s for k in (-1, 0, 1)), key=lambda v: abs(v - utc_now))
+
+
+def create(cfg: Any, hal: Hal, bus: Bus) -> MicromodemDriver:
+    """For ``vehicle/main.py``: the modem at ``cfg.devices.modem``, address ``cfg.id``, sound speed
+    ``cfg.comms.sound_speed_mps`` when the config has it (1480 m/s otherwise)."""
+    c = float(getattr(getattr(cfg, "comms", None), "sound_speed_mps", 1480.0))
+    return MicromodemDriver(bus, hal, cfg.devices.modem, int(cfg.id), DriverSettings(sound_speed_mps=c))
