@@ -19,7 +19,7 @@ case "${1:-}" in
     ;;
   test)
     shift
-    venv test
+    venv test,interop
     echo "== ruff";   .venv/bin/ruff check vehicle drivers hal sim_backend tests
     echo "== mypy";   .venv/bin/mypy vehicle drivers hal sim_backend
     echo "== pytest"; .venv/bin/python -m pytest "$@"

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 from vehicle import topics as T
+from vehicle.acoustics.tow import array_position
 from vehicle.bus import Bus
 from vehicle.comms import state_packet as sp
 from vehicle.comms.auth import PacketAuth, load_key
@@ -84,10 +85,13 @@ class VehicleNode:
         if self.mission.phase in ("wait", "done"):
             return
         g = 10.0 ** (-b.snr_db / 10.0)
-        # array position: the nav solution propagated to the bearing time
+        # array position: the nav solution propagated to the bearing time, then the tow
+        # length back along the array axis (vehicle/acoustics/tow.py; the sensor reports
+        # that axis, which lags the vehicle heading in a turn)
         dt = b.t_s - nav.t_s
-        q_n = nav.north_m + dt * nav.speed_mps * math.cos(nav.heading_rad)
-        q_e = nav.east_m + dt * nav.speed_mps * math.sin(nav.heading_rad)
+        q_n, q_e = array_position(nav.north_m + dt * nav.speed_mps * math.cos(nav.heading_rad),
+                                  nav.east_m + dt * nav.speed_mps * math.sin(nav.heading_rad),
+                                  b.array_heading_rad, self.cfg.array.tow_length_m)
         if not self.tracker.started:
             self.tracker.start(b.t_s, b.h_rad, q_n, q_e, b.array_heading_rad)
             return

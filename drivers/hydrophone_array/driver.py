@@ -46,6 +46,7 @@ from hal.hal import DeviceError, Hal
 from hal.streams import ByteStream, Datagram
 from vehicle import topics as T
 from vehicle.acoustics.pipeline import BearingPipeline
+from vehicle.acoustics.tow import array_heading
 from vehicle.bus import Bus
 from vehicle.config.vehicle_config import ArrayConfig
 from vehicle.geometry import wrap_2pi, wrap_pi
@@ -404,7 +405,11 @@ class ArrayDriver(DriverBase):
                 self.count("bearings_no_heading")
                 return
             heading = math.nan
-        msg = T.Bearing(res.t_s, res.h_rad, res.sigma_rad2, res.snr_db, res.freq_hz, heading, self._turning(res.t_s))
+        yaw_rate = self.headings.rate(res.t_s, self.cfg.turning_window_s)
+        nav = self.bus.latest(T.NAV)
+        speed = nav.speed_mps if nav is not None else 0.0
+        axis = array_heading(heading, yaw_rate if yaw_rate is not None else 0.0, speed, self.array.tow_length_m)
+        msg = T.Bearing(res.t_s, res.h_rad, res.sigma_rad2, res.snr_db, res.freq_hz, axis, self._turning(res.t_s))
         self.count("bearings")
         self.last_bearing = msg
         self.bus.publish(T.BEARING, msg)

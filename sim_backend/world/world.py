@@ -15,6 +15,7 @@ from hal.rng import RngFactory
 from sim_backend.scenario import Scenario, VehicleSpec
 from sim_backend.world.source import SourceTruthModel
 from vehicle import topics as T
+from vehicle.acoustics.tow import array_heading, array_position
 from vehicle.bus import Bus
 from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.dynamics import Dynamics, State, step
@@ -107,8 +108,11 @@ class World:
         now = self.bus.clock.now_s()
         ac = self.sc.acoustics
         for b in self.bodies:
-            n, e, psi, _v, w = b.state
-            geo = geometry(self.source.n, self.source.e, n, e, psi, True)
+            n, e, psi, v, w = b.state
+            tow = b.cfg.array.tow_length_m  # the array trails the vehicle (steady tractrix)
+            psi_a = array_heading(psi, w, v, tow)
+            a_n, a_e = array_position(n, e, psi_a, tow)
+            geo = geometry(self.source.n, self.source.e, a_n, a_e, psi_a, True)
             if geo.r > ac.detection_range_m:
                 continue
             r = b.rngs["array"]
@@ -121,7 +125,8 @@ class World:
                 z = -math.pi - z
             snr_db = -10.0 * math.log10(g) + r.normal(0.0, ac.snr_noise_db)  # type: ignore[attr-defined]
             compass = b.bus.latest(T.COMPASS)
-            hdg = compass.heading_rad if compass else psi
+            # what the host knows of the array axis: the compass heading less the tow lag
+            hdg = array_heading(compass.heading_rad, w, v, tow) if compass else psi_a
             b.bus.publish(T.BEARING, T.Bearing(now, z, sigma, snr_db, b.cfg.array.design_freq_hz, hdg,
                                                abs(w) > ac.turning_rate_rad_s))
 

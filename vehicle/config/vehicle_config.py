@@ -29,6 +29,8 @@ class ArrayConfig:
     snr_ref_db: float = param(-10.0, unit="dB", lo=-60.0, hi=60.0, help="expected SNR per element at r_ref (objective)")
     r_ref_m: float = param(100.0, unit="m", lo=1.0, hi=100000.0, help="reference range of snr_ref_db")
     absorption_db_per_m: float = param(0.0, unit="dB/m", lo=0.0, hi=1.0, help="absorption (fresh water: ~0)")
+    tow_length_m: float = param(0.0, unit="m", lo=0.0, hi=1000.0,
+                                help="tow cable length: the array's front element trails this far behind the vehicle")
     max_abs_bearing_rad: float = param(75.0 * DEG, unit="rad", lo=0.1, hi=math.pi / 2,
                                        help="bearings nearer endfire than this are skipped (math.md 2.2)")
 
