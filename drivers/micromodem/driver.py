@@ -15,6 +15,7 @@ PPS-synced (§5 **[S]**). :meth:`~MicromodemDriver.ping`: ``$CCMPC`` -> ``$CAMPR
 probe with ``$CCCFQ,SRC``; ``recover_after_s`` more -> ``recover``: back off (sim seconds,
 doubling), then reopen a failed port (any ``DeviceError``) or repeat the handshake.
 ``$CAREV,..,INIT`` (reboot, §2 **[2]**) -> ``configure``.
+The transmit and receive cycles themselves are in :mod:`.cycle`.
 
 Every chunk read and line written goes to ``RAW`` (``rx``/``tx``); every bad line (splitter
 errors, checksums, fields, an empty ``$CARXD``) is counted by reason in the health counters and
@@ -25,7 +26,6 @@ from __future__ import annotations
 import contextlib
 import datetime as dt
 import math
-import re
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,16 +33,15 @@ from typing import Any
 
 from drivers.base import DriverBase, DriverState
 from drivers.micromodem import protocol as p
+from drivers.micromodem.cycle import MAX_FRAME_BYTES as MAX_FRAME_BYTES
+from drivers.micromodem.cycle import RATE, CycleMixin, _Cycle
 from hal.hal import DeviceError, Hal
 from hal.streams import ByteStream
 from vehicle import topics as T
 from vehicle.bus import Bus
 
-RATE = 0  # FH-FSK: 1 frame of 32 bytes (§4 [2])
-MAX_FRAME_BYTES = 32
 TX_QUEUE_MAX = 8
 HEALTH_PERIOD_S = 10.0
-_HEX = re.compile(r"(?:[0-9A-Fa-f]{2})*")
 _BAD = ((p.NonAsciiError, "non_ascii"), (p.FramingError, "framing"), (p.ChecksumError, "checksum"),
         (p.FieldCountError, "field_count"), (p.FieldValueError, "field_value"))
 
@@ -81,17 +80,7 @@ class _Request:
     deadline_s: float = math.inf
 
 
-@dataclass
-class _Cycle:
-    frame: T.ModemFrame
-    data: bytes
-    phase: str = "echo"  # echo -> drq -> txf
-    deadline_s: float = 0.0
-    echo_tries: int = 0
-    restarts: int = 0
-
-
-class MicromodemDriver(DriverBase):
+class MicromodemDriver(CycleMixin, DriverBase):
     """``modem_id``: the address to set (``None``: keep the modem's own ``SRC``)."""
 
     def __init__(self, bus: Bus, hal: Hal, uri: str, modem_id: int | None,
@@ -191,15 +180,6 @@ class MicromodemDriver(DriverBase):
         self._schedule_reopen(now)
         self.set_state(DriverState.RECOVER, reason)
 
-    def _abort_transactions(self) -> None:
-        """Drop the cycle in progress (its frame goes back to the queue unless out of retries)."""
-        c = self._cycle
-        if c is not None and c.restarts < self.settings.cycle_retries:
-            self.count("tx_retry")
-            self._txq.appendleft((c.frame, c.restarts + 1))
-        self._cycle = None
-        self._flush_rx(None)
-
     # ------------------------------------------------------------------ configuration
     def _set(self, name: str, value: str) -> _Request:
         return _Request(f"cfg_{name}", lambda _u: p.ConfigSet(name, value),
@@ -283,49 +263,6 @@ class MicromodemDriver(DriverBase):
         if self._cycle is None and self._txq and not self._requests and self.state is DriverState.RUN:
             self._start_cycle(now)
 
-    def _start_cycle(self, now: float) -> None:
-        frame, restarts = self._txq.popleft()
-        if now - frame.t_s > self.settings.tx_max_age_s:
-            self.count("tx_expired")
-            return
-        data = bytes.fromhex(frame.payload_hex) if _HEX.fullmatch(frame.payload_hex) else b""
-        if not 0 < len(data) <= MAX_FRAME_BYTES:
-            self.count("tx_bad_frame")
-            return
-        self._cycle = _Cycle(frame, data, restarts=restarts)
-        self._send_cycle_init(now)
-
-    def _send_cycle_init(self, now: float) -> None:
-        c = self._cycle
-        assert c is not None
-        c.phase, c.deadline_s, c.echo_tries = "echo", now + self.settings.command_timeout_s, c.echo_tries + 1
-        self._write(p.CycleInit(0, self.address, c.frame.dest, RATE, False, 1))
-
-    def _restart_cycle(self, now: float, reason: str) -> None:
-        c = self._cycle
-        assert c is not None
-        self.count(reason)
-        if c.restarts < self.settings.cycle_retries and now - c.frame.t_s <= self.settings.tx_max_age_s:
-            c.restarts, c.echo_tries = c.restarts + 1, 0
-            self.count("tx_retry")
-            self._send_cycle_init(now)
-        else:
-            self.count("tx_give_up")
-            self._cycle = None
-
-    def _service_cycle(self, now: float) -> None:
-        c = self._cycle
-        if c is None or now <= c.deadline_s:
-            return
-        if c.phase == "echo" and c.echo_tries <= self.settings.command_retries:
-            self.count("cacyc_timeout")
-            self._send_cycle_init(now)
-        elif c.phase in ("echo", "drq"):
-            self._restart_cycle(now, "drq_timeout" if c.phase == "drq" else "cacyc_give_up")
-        else:
-            self.counters.update(("txf_timeout", "tx_give_up"))
-            self._cycle = None
-
     # ------------------------------------------------------------------ input
     def _reject(self, reason: str, raw: bytes) -> None:
         self.counters.update(("bad_lines", f"bad_{reason}"))
@@ -406,26 +343,6 @@ class MicromodemDriver(DriverBase):
             if not -2.0 <= diff <= 1.0:
                 self.count("clock_mismatch")
                 self._requests.append(self._clock_request())
-
-    def _flush_rx(self, cst: p.CycleStats | None) -> None:
-        """Publish the frames received so far, with the TOA of ``cst`` when there is one."""
-        toa, synced = 0.0, False  # no $CACST: no time of arrival (ModemFrame's convention)
-        if cst is not None:
-            toa = _toa_utc(cst, self.bus.clock.utc_s())
-            synced = p.pps_owtt_from(cst, self.encoding).synced and cst.mode == 0
-        now = self.bus.clock.now_s()
-        for src, dest, data in self._rx_frames:
-            self.count("rx_frames")
-            self.bus.publish(T.MODEM_RX, T.ModemFrame(now, src, dest, data.hex(), toa, synced))
-        self._rx_frames, self._rx_deadline_s = [], math.inf
-
-
-def _toa_utc(cst: p.CycleStats, utc_now: float) -> float:
-    """TOA in UTC s: a version 6+ ``$CACST`` has the date; for MM1 take the day nearest ``utc_now``."""
-    if cst.toa_date is not None:
-        return dt.datetime.combine(cst.toa_date, dt.time(), dt.UTC).timestamp() + cst.toa_s
-    day = math.floor(utc_now / 86400.0) * 86400.0
-    return min((day + k * 86400.0 + cst.toa_s for k in (-1, 0, 1)), key=lambda v: abs(v - utc_now))
 
 
 def create(cfg: Any, hal: Hal, bus: Bus) -> MicromodemDriver:

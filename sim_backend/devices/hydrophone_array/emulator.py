@@ -24,10 +24,11 @@ Model (math.md 2.3, 7.1), per datagram of S samples, vectorized with numpy:
   (the flag set by the encoder), full-scale pressure ``full_scale_upa / gain``.
 * **Time.** Sample n of a stream started on a PPS edge ``t0`` is stamped
   ``t0 + round(n 1e9 / rate)`` ns of UTC (``Clock.utc_s``); the PPS flag is set while locked.
-* **Faults** (``EmulatorFaults``): the stream faults of ``signal.ArrayFaults`` (dropout,
-  gaps, reordering, duplicates, CRC errors, garbage, stuck channel, clock jumps) applied
-  datagram by datagram, ``ERR`` answers and dropped control connections, a muted (silent)
-  front end, lost PPS lock; ``reboot()`` restarts the array.
+* **Faults** (``EmulatorFaults``, applied by ``FaultInjector``; both in :mod:`.faults`): the
+  stream faults of ``signal.ArrayFaults`` (dropout, gaps, reordering, duplicates, CRC errors,
+  garbage, stuck channel, clock jumps) applied datagram by datagram, ``ERR`` answers and
+  dropped control connections, a muted (silent) front end, lost PPS lock; ``reboot()``
+  restarts the array.
 
 ``step(t)`` runs in lockstep: it answers the control lines waiting and sends every datagram
 whose last sample is due by ``t`` through a HAL ``Datagram`` endpoint.
@@ -55,14 +56,9 @@ from drivers.hydrophone_array.protocol import (
 from hal.clock import Clock
 from hal.hal import DeviceError
 from hal.streams import ByteStream, Datagram
-from sim_backend.devices.hydrophone_array.signal import (
-    FAULT_COUNTERS,
-    ArrayFaults,
-    ArrayGeometry,
-    SignalScene,
-    sample_time_ns,
-    synthesize,
-)
+from sim_backend.devices.hydrophone_array.faults import EmulatorFaults as EmulatorFaults
+from sim_backend.devices.hydrophone_array.faults import FaultInjector as FaultInjector
+from sim_backend.devices.hydrophone_array.signal import ArrayGeometry, SignalScene, sample_time_ns, synthesize
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,20 +83,6 @@ class EmulatorConfig:
     block: int = 128
     max_rate_hz: int = 1_000_000
     max_datagrams_per_step: int = 100_000
-
-
-@dataclass(frozen=True, slots=True)
-class EmulatorFaults:
-    """Typed faults: ``stream`` per datagram; ``control_err_prob`` / ``control_drop_prob`` per
-    command (answer ``ERR busy`` / close the connection instead); ``silent``: all-zero samples;
-    ``pps_lost``: the PPS flag cleared and the array clock off by ``unlocked_offset_s``."""
-
-    stream: ArrayFaults = field(default_factory=ArrayFaults)
-    control_err_prob: float = 0.0
-    control_drop_prob: float = 0.0
-    silent: bool = False
-    pps_lost: bool = False
-    unlocked_offset_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,61 +122,6 @@ class TowModel:
                 fn, fe = n - L * dn / d, e - L * de / d
         self.front = (fn, fe)
         return fn, fe, self.axis_rad
-
-
-class FaultInjector:
-    """``ArrayFaults`` on one datagram at a time, with state across datagrams (a gap, a held
-    datagram for reordering, the clock offset, the stuck value); same rules as ``apply_faults``."""
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-        self.counts = dict.fromkeys(FAULT_COUNTERS, 0)
-        self.offset_ns = 0
-        self.stuck: complex | None = None
-        self._gap_left = 0
-        self._held: bytes | None = None
-
-    def before_encode(self, f: ArrayFaults, iq: np.ndarray) -> None:
-        """Sample-level faults: a clock jump, a stuck channel (in place)."""
-        if f.clock_jump_prob and self.rng.random() < f.clock_jump_prob:
-            self.offset_ns += f.clock_jump_ns
-            self.counts["clock_jumps"] += 1
-        if f.stuck_channel is not None and f.stuck_channel < iq.shape[1]:
-            self.stuck = complex(iq[0, f.stuck_channel]) if self.stuck is None else self.stuck
-            iq[:, f.stuck_channel] = self.stuck
-            self.counts["stuck"] += 1
-
-    def network(self, f: ArrayFaults, data: bytes) -> list[bytes]:
-        """What reaches the host for one datagram sent (possibly nothing, or several)."""
-        n, u = self.counts, self.rng.random(6)
-        if self._gap_left or (f.gap_prob and u[0] < f.gap_prob):
-            if not self._gap_left:
-                self._gap_left = max(f.gap_datagrams, 1)
-                n["gaps"] += 1
-            self._gap_left -= 1
-            n["gap_datagrams"] += 1
-            return []
-        if u[1] < f.dropout_prob:
-            n["dropped"] += 1
-            return []
-        if u[2] < f.crc_error_prob and len(data) > MIN_DATAGRAM_BYTES:
-            bit = int(self.rng.integers(40 * 8, (len(data) - 4) * 8))
-            buf = bytearray(data)
-            buf[bit // 8] ^= 1 << (bit % 8)
-            data = bytes(buf)
-            n["crc_errors"] += 1
-        out = [data, data] if u[3] < f.duplicate_prob else [data]
-        n["duplicated"] += len(out) - 1
-        if self._held is None and u[4] < f.reorder_prob:
-            self._held, out = out[0], out[1:]
-            n["reordered"] += 1
-        elif self._held is not None:
-            out.append(self._held)
-            self._held = None
-        if u[5] < f.garbage_prob:
-            out.append(self.rng.bytes(int(self.rng.integers(1, f.garbage_max_bytes + 1))))
-            n["garbage"] += 1
-        return out
 
 
 class ControlServer:
