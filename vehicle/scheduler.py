@@ -10,7 +10,7 @@ from __future__ import annotations
 import heapq
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from vehicle.bus import Bus
@@ -19,13 +19,6 @@ from vehicle.topics import Topic
 M = TypeVar("M")
 
 MAX_TRIGGER_ROUNDS = 1000  # guard against a subscriber that republishes what triggers it
-
-
-@dataclass(order=True)
-class _Entry:
-    deadline_s: float
-    seq: int
-    task: _Task = field(compare=False)
 
 
 @dataclass
@@ -44,7 +37,7 @@ class Scheduler:
         exception is counted, reported on ``errors`` and the task keeps its schedule."""
         self.bus = bus
         self.strict = strict
-        self._heap: list[_Entry] = []
+        self._heap: list[tuple[float, int, _Task]] = []  # (deadline, sequence, task): compared in C
         self._seq = 0
         self.tasks: list[_Task] = []
         self.errors: list[str] = []
@@ -62,21 +55,20 @@ class Scheduler:
 
     def _push(self, deadline_s: float, task: _Task) -> None:
         self._seq += 1
-        heapq.heappush(self._heap, _Entry(deadline_s, self._seq, task))
+        heapq.heappush(self._heap, (deadline_s, self._seq, task))
 
     def next_deadline_s(self) -> float:
         if self.bus.pending:
             return self.bus.clock.now_s()
-        return self._heap[0].deadline_s if self._heap else float("inf")
+        return self._heap[0][0] if self._heap else float("inf")
 
     def run_due(self, now_s: float) -> int:
         """Run every task due at ``now_s`` (in deadline order), and the topic triggers
         they cause. Returns the number of callbacks run."""
         ran = self._drain_triggers()
         heap = self._heap
-        while heap and heap[0].deadline_s <= now_s + 1e-9:
-            entry = heapq.heappop(heap)
-            task = entry.task
+        while heap and heap[0][0] <= now_s + 1e-9:
+            task = heapq.heappop(heap)[2]
             self._call(task.name, task.callback)
             task.runs += 1
             # deadlines from the start time and a count, so that they never drift
