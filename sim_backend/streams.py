@@ -108,6 +108,10 @@ class MemoryDatagram:
             return
         dest.queue.append((bytes(data), self.addr))
 
+    def local_address(self) -> tuple[str, int]:
+        """The bound address (as ``hal.linux.devices.UdpDatagram`` reports it)."""
+        return self.addr
+
     def fileno(self) -> int | None:
         return None
 

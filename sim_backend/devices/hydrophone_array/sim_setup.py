@@ -42,19 +42,9 @@ STEP_S = 0.25  # emulator step, sim s (one 128-sample datagram at 512 S/s)
 DATA_PORT = 5601
 
 
-class HostDatagram(MemoryDatagram):
+def bind_host(net: DatagramNet, uri: str, addr: tuple[str, int]) -> MemoryDatagram:
     """The host's in-memory UDP endpoint; like ``UdpDatagram`` it reports its bound address."""
-
-    def local_address(self) -> tuple[str, int]:
-        return self.addr
-
-
-def bind_host(net: DatagramNet, uri: str, addr: tuple[str, int]) -> HostDatagram:
-    if addr in net.endpoints and not net.endpoints[addr].closed:
-        raise DeviceError(f"{uri}: address {addr[0]}:{addr[1]} already in use")
-    ep = HostDatagram(uri, addr, net)
-    net.endpoints[addr] = ep
-    return ep
+    return net.bind(uri, addr)
 
 
 class SimTcpLink:
