@@ -187,7 +187,10 @@ class VehicleNode:
             own: State = (nav.north_m, nav.east_m, nav.heading_rad, nav.speed_mps, nav.yaw_rate_rad_s)
             ids = [self.cfg.id] + [j for j in sorted(self.observer.copies)]
             team = [own] + [self.observer.copies[j].state for j in ids[1:]]
-            law_cmds, res = self.law.commands(best.x[0], best.x[1], _largest_std(best.P), team)
+            # while the side is unresolved, keep clear of the mirror image too: the source may be there
+            mirror = self.tracker.other()
+            clear = ((mirror.x[0], mirror.x[1]),) if mirror is not None and not self.tracker.resolved_side else ()
+            law_cmds, res = self.law.commands(best.x[0], best.x[1], _largest_std(best.P), team, clear)
             cmds = dict(zip(ids, law_cmds))
             gnorm = math.sqrt(sum(g[0] ** 2 + g[1] ** 2 + g[2] ** 2 for g in res.grads))
             self.bus.publish(T.OBJECTIVE, T.ObjectiveValue(now, res.ln_j, res.standoff_cost, gnorm))

@@ -164,3 +164,27 @@ def test_no_finite_optimal_radius_without_standoff() -> None:
         poses = [_broadside_pose(0.0, 0.0, r, 0.0), _broadside_pose(0.0, 0.0, r, math.pi / 2)]
         ratios.append(evaluate(0.0, 0.0, poses, replace(st)).ln_j - 8.0 * math.log(r))
     assert np.ptp(ratios) < 1e-6
+
+
+def test_keep_clear_points_add_a_standoff_around_each() -> None:
+    """A second place the source may be (the mirror image) gets its own standoff, with the
+    gradient pushing the vehicle away from it; against central differences."""
+    st = ObjectiveSettings(standoff_m=50.0, standoff_weight=20.0)
+    poses = [(10.0, 5.0, 0.3), (-40.0, 60.0, 2.0)]
+    mirror = ((20.0, 30.0),)
+    plain = evaluate(0.0, 100.0, poses, st)
+    both = evaluate(0.0, 100.0, poses, st, mirror)
+    assert both.standoff_cost > plain.standoff_cost
+    h = 1e-6
+    for k in range(3):
+        up = [list(p) for p in poses]
+        dn = [list(p) for p in poses]
+        up[0][k] += h
+        dn[0][k] -= h
+        fd = (evaluate(0.0, 100.0, [tuple(p) for p in up], st, mirror).cost
+              - evaluate(0.0, 100.0, [tuple(p) for p in dn], st, mirror).cost) / (2 * h)
+        assert both.grads[0][k] == pytest.approx(fd, rel=1e-5, abs=1e-7)
+    # the added gradient points from the vehicle toward the mirror point (descent moves away)
+    extra = (both.grads[0][0] - plain.grads[0][0], both.grads[0][1] - plain.grads[0][1])
+    toward = (20.0 - 10.0, 30.0 - 5.0)
+    assert extra[0] * toward[0] + extra[1] * toward[1] > 0.0

@@ -49,10 +49,10 @@ TIE_GRADIENT = 1e-9
 
 
 class ControlLaw(Protocol):
-    def commands(self, source_n: float, source_e: float, source_std_m: float,
-                 team: list[State]) -> tuple[list[CommandPair], ObjectiveResult]:
-        """Commands for every vehicle of ``team`` (in order) given the source estimate and
-        the standard deviation of its largest axis."""
+    def commands(self, source_n: float, source_e: float, source_std_m: float, team: list[State],
+                 keep_clear: tuple[tuple[float, float], ...] = ()) -> tuple[list[CommandPair], ObjectiveResult]:
+        """Commands for every vehicle of ``team`` (in order) given the source estimate, the
+        standard deviation of its largest axis, and other places the source may be."""
         ...
 
 
@@ -70,14 +70,14 @@ class GradientLaw:
         across = -g[0] * math.sin(psi) + g[1] * math.cos(psi)
         return g[2] + ahead_m * across
 
-    def commands(self, source_n: float, source_e: float, source_std_m: float,
-                 team: list[State]) -> tuple[list[CommandPair], ObjectiveResult]:
+    def commands(self, source_n: float, source_e: float, source_std_m: float, team: list[State],
+                 keep_clear: tuple[tuple[float, float], ...] = ()) -> tuple[list[CommandPair], ObjectiveResult]:
         c = self.cfg
         poses = [(s[0], s[1], s[2]) for s in team]
         # keep the standoff from the whole uncertain source area, not just its mean
         margin = c.standoff_margin_m + min(c.standoff_uncertainty_sigmas * source_std_m, c.standoff_uncertainty_max_m)
         objective = replace(self.objective, standoff_m=c.standoff_m + margin)
-        res = evaluate(source_n, source_e, poses, objective)
+        res = evaluate(source_n, source_e, poses, objective, keep_clear)
         out: list[CommandPair] = []
         for i, (s, g) in enumerate(zip(team, res.grads)):
             psi = s[2]
@@ -90,7 +90,7 @@ class GradientLaw:
             G = self._lookahead_derivative(g, psi, ahead)
             shifted = list(poses)
             shifted[i] = (s[0], s[1], psi + HEADING_FD_RAD)
-            g2 = evaluate(source_n, source_e, shifted, objective).grads[i]
+            g2 = evaluate(source_n, source_e, shifted, objective, keep_clear).grads[i]
             curvature = (self._lookahead_derivative(g2, psi + HEADING_FD_RAD, ahead) - G) / HEADING_FD_RAD
             # floor: half the curvature the lookahead term alone can have, so a saddle or a
             # maximum in heading gives a bounded, smooth turn instead of a bang-bang one

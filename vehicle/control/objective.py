@@ -120,8 +120,11 @@ def _sensor_terms(x_n: float, x_e: float, q_n: float, q_e: float, psi: float, st
     return U, (a_n, a_e), (m_n, m_e), sigma, derivs, r
 
 
-def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings) -> ObjectiveResult:
-    """ln J, the standoff cost and d(cost)/d(north, east, heading) of every pose (math.md 3.1)."""
+def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings,
+             keep_clear: tuple[tuple[float, float], ...] = ()) -> ObjectiveResult:
+    """ln J, the standoff cost and d(cost)/d(north, east, heading) of every pose (math.md 3.1).
+    ``keep_clear``: further points the standoff term keeps the vehicles away from (where the
+    source may also be, e.g. the mirror image while the array's side is unresolved)."""
     p = 1.0 / (st.prior_std_m * st.prior_std_m)
     u11, u12, u22 = p, 0.0, p
     terms = []
@@ -152,13 +155,14 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
             # tr(U^-1 dU_i) = -(ln sigma)_theta/sigma a^T W a + (2/sigma) a_theta^T W a + m_theta^T W m
             tr = -lns / sigma * aWa + (2.0 / sigma) * (at[0] * Wa[0] + at[1] * Wa[1]) + (mt[0] * Wm[0] + mt[1] * Wm[1])
             g.append(-tr)
-        if r < R:
-            d = (R - r) / R
-            standoff += st.standoff_weight * d * d
-            k = 2.0 * st.standoff_weight * d / R  # gradient 2 c_s (R - r)/R^2 * l, l from q to x
-            l_n, l_e = (x_n - q_n) / r, (x_e - q_e) / r
-            g[0] += k * l_n
-            g[1] += k * l_e
+        for c_n, c_e in ((x_n, x_e), *keep_clear):
+            rc = r if (c_n, c_e) == (x_n, x_e) else max(math.hypot(c_n - q_n, c_e - q_e), 1e-6)
+            if rc < R:
+                d = (R - rc) / R
+                standoff += st.standoff_weight * d * d
+                k = 2.0 * st.standoff_weight * d / R  # gradient 2 c_s (R - r)/R^2 * l, l from q to the centre
+                g[0] += k * (c_n - q_n) / rc
+                g[1] += k * (c_e - q_e) / rc
         if cc > 0.0:
             l_n, l_e = (x_n - q_n) / r, (x_e - q_e) / r
             gamma = math.atan2(l_e, l_n) - psi
