@@ -188,3 +188,16 @@ def test_keep_clear_points_add_a_standoff_around_each() -> None:
     extra = (both.grads[0][0] - plain.grads[0][0], both.grads[0][1] - plain.grads[0][1])
     toward = (20.0 - 10.0, 30.0 - 5.0)
     assert extra[0] * toward[0] + extra[1] * toward[1] > 0.0
+
+
+def test_information_shares_are_each_sensors_part_of_tr_u_inverse_u() -> None:
+    """shares[i] = tr(U^-1 U_i): non-negative, summing to tr(U^-1 (U - prior)) < 2 (2-D)."""
+    st = ObjectiveSettings(prior_std_m=30.0)
+    poses = [(0.0, 0.0, 0.4), (120.0, -30.0, 2.0), (400.0, 400.0, 1.0)]
+    res = evaluate(60.0, 50.0, poses, st)
+    u = information(60.0, 50.0, poses, st)
+    U = np.array([[u[0], u[1]], [u[1], u[2]]])
+    prior = np.eye(2) / 30.0**2
+    assert all(s >= 0.0 for s in res.shares)
+    assert sum(res.shares) == pytest.approx(float(np.trace(np.linalg.solve(U, U - prior))), rel=1e-9)
+    assert res.shares[2] < res.shares[0]  # the far sensor adds the least

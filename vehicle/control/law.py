@@ -18,7 +18,10 @@ term is steep near the standoff radius and J's own gradient is faint far away, a
 fixed Gamma would chatter in the first case and stall in the second. Where the cost is
 not convex in heading (``kappa_psi <= 0``, e.g. heading straight away from the source)
 the curvature is floored at half of what the lookahead term alone can contribute
-(``L |g_p| / 2``) plus ``kappa_0``, which turns the vehicle smoothly downhill; exactly on a
+(``L |g_p| / 2``) plus ``kappa_0`` times the vehicle's share of the information
+``tr(U^-1 U_i)`` (a far vehicle that adds little information has a faint gradient and a
+faint curvature alike; a fixed floor would leave it unsteered), which turns the vehicle
+smoothly downhill; exactly on a
 heading maximum (the source dead ahead or astern, where the gradient vanishes by
 symmetry) the vehicle turns to starboard.
 
@@ -94,7 +97,9 @@ class GradientLaw:
             curvature = (self._lookahead_derivative(g2, psi + HEADING_FD_RAD, ahead) - G) / HEADING_FD_RAD
             # floor: half the curvature the lookahead term alone can have, so a saddle or a
             # maximum in heading gives a bounded, smooth turn instead of a bang-bang one
-            floor = 0.5 * ahead * math.hypot(g[0], g[1]) + c.min_heading_curvature
+            # the heading curvature of a vehicle that adds little information is small too:
+            # scale the floor by its share, so that a far vehicle is still steered
+            floor = 0.5 * ahead * math.hypot(g[0], g[1]) + c.min_heading_curvature * min(1.0, max(res.shares[i], 0.05))
             if curvature < 0.0 and abs(G) < TIE_GRADIENT:
                 step = c.max_heading_step_rad  # exactly on a heading maximum (e.g. the array axis): go starboard
             else:

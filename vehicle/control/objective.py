@@ -53,6 +53,7 @@ class ObjectiveResult:
     standoff_cost: float
     circulation_cost: float
     grads: list[tuple[float, float, float]]  # per vehicle: d(cost)/d(north, east, heading)
+    shares: list[float]  # per vehicle: tr(U^-1 U_i), its share of the information
 
     @property
     def cost(self) -> float:
@@ -174,7 +175,8 @@ def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st
             g[1] += cg * l_n / r
             g[2] += cg
         grads.append((g[0], g[1], g[2]))
-    return ObjectiveResult(ln_j, standoff, circulation, grads)
+    shares = [w11 * t[0][0] + 2.0 * w12 * t[0][1] + w22 * t[0][2] for t in terms]
+    return ObjectiveResult(ln_j, standoff, circulation, grads, shares)
 
 
 def information(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings,
