@@ -42,7 +42,7 @@ from dataclasses import replace
 from typing import Protocol
 
 from vehicle.config.vehicle_config import ControlConfig
-from vehicle.control.objective import ObjectiveResult, ObjectiveSettings, evaluate
+from vehicle.control.objective import ObjectiveResult, ObjectiveSettings, evaluate, sensor_terms
 from vehicle.dynamics import State
 from vehicle.estimation.bearing_model import NoiseModel
 
@@ -80,7 +80,8 @@ class GradientLaw:
         # keep the standoff from the whole uncertain source area, not just its mean
         margin = c.standoff_margin_m + min(c.standoff_uncertainty_sigmas * source_std_m, c.standoff_uncertainty_max_m)
         objective = replace(self.objective, standoff_m=c.standoff_m + margin)
-        res = evaluate(source_n, source_e, poses, objective, keep_clear)
+        terms = sensor_terms(source_n, source_e, poses, objective)
+        res = evaluate(source_n, source_e, poses, objective, keep_clear, terms)
         out: list[CommandPair] = []
         for i, (s, g) in enumerate(zip(team, res.grads)):
             psi = s[2]
@@ -93,7 +94,9 @@ class GradientLaw:
             G = self._lookahead_derivative(g, psi, ahead)
             shifted = list(poses)
             shifted[i] = (s[0], s[1], psi + HEADING_FD_RAD)
-            g2 = evaluate(source_n, source_e, shifted, objective, keep_clear).grads[i]
+            shifted_terms = list(terms)  # only this vehicle's sensor terms change
+            shifted_terms[i] = sensor_terms(source_n, source_e, [shifted[i]], objective)[0]
+            g2 = evaluate(source_n, source_e, shifted, objective, keep_clear, shifted_terms).grads[i]
             curvature = (self._lookahead_derivative(g2, psi + HEADING_FD_RAD, ahead) - G) / HEADING_FD_RAD
             # floor: half the curvature the lookahead term alone can have, so a saddle or a
             # maximum in heading gives a bounded, smooth turn instead of a bang-bang one

@@ -121,21 +121,27 @@ def _sensor_terms(x_n: float, x_e: float, q_n: float, q_e: float, psi: float, st
     return U, (a_n, a_e), (m_n, m_e), sigma, derivs, r
 
 
+def sensor_terms(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings) -> list:
+    """Each pose's U_i and derivative pieces, for ``evaluate(..., terms=)``: a caller that
+    changes one pose recomputes only that pose's terms."""
+    return [_sensor_terms(x_n, x_e, q_n, q_e, psi, st) for q_n, q_e, psi in poses]
+
+
 def evaluate(x_n: float, x_e: float, poses: list[tuple[float, float, float]], st: ObjectiveSettings,
-             keep_clear: tuple[tuple[float, float], ...] = ()) -> ObjectiveResult:
+             keep_clear: tuple[tuple[float, float], ...] = (), terms: list | None = None) -> ObjectiveResult:
     """ln J, the standoff cost and d(cost)/d(north, east, heading) of every pose (math.md 3.1).
     ``keep_clear``: further points the standoff term keeps the vehicles away from (where the
-    source may also be, e.g. the mirror image while the array's side is unresolved)."""
+    source may also be, e.g. the mirror image while the array's side is unresolved).
+    ``terms``: ``sensor_terms(x_n, x_e, poses, st)``, if the caller has them already."""
     p = 1.0 / (st.prior_std_m * st.prior_std_m)
     u11, u12, u22 = p, 0.0, p
-    terms = []
-    for q_n, q_e, psi in poses:
-        t = _sensor_terms(x_n, x_e, q_n, q_e, psi, st)
+    if terms is None:
+        terms = sensor_terms(x_n, x_e, poses, st)
+    for t in terms:
         U = t[0]
         u11 += U[0]
         u12 += U[1]
         u22 += U[2]
-        terms.append(t)
     det = u11 * u22 - u12 * u12
     if not det > 0.0:
         det = 1e-300
