@@ -14,6 +14,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import entry_points
+from typing import Any
 
 from vehicle.config.schema import ConfigError
 
@@ -51,6 +52,17 @@ def config_error_exit(exc: ConfigError) -> int:
     """A bad config or scenario: one line naming file, key, expected and found; status 2."""
     print(f"cotrack: error: {exc}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def check_file(path: str, load: Callable[[str], object], describe: Callable[[Any], str]) -> int:
+    """``cotrack config|scenario check FILE``: validate a file; a bad one gets the usual
+    one-line error and status 2, a good one a line saying what it holds."""
+    try:
+        obj = load(path)
+    except ConfigError as exc:
+        return config_error_exit(exc)
+    print(f"{path}: ok ({describe(obj)})")
+    return 0
 
 
 def dispatch_by_kind(command: str, table: dict[str, str], argv: list[str]) -> int:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 
 from sim_backend.scenario import SCENARIO_DIR, Scenario, load_scenario
-from vehicle.commands import Command, config_error_exit, parser
-from vehicle.config.schema import ConfigError, example_yaml
+from vehicle.commands import Command, check_file, parser
+from vehicle.config.schema import example_yaml
 
 TITLE = """cotrack scenario: the world a simulated mission runs in, and the vehicle config
 every AUV of the team runs (under 'vehicle:', the same keys as 'cotrack config --example').
@@ -29,12 +29,7 @@ def _main(argv: list[str]) -> int:
             print(f"{f.stem:<16} {sc.description}")
         return 0
     if a.check:
-        try:
-            sc = load_scenario(a.check)
-        except ConfigError as exc:
-            return config_error_exit(exc)
-        print(f"{a.check}: ok ({len(sc.vehicles)} vehicles, {sc.duration_s:g} s)")
-        return 0
+        return check_file(a.check, load_scenario, lambda sc: f"{len(sc.vehicles)} vehicles, {sc.duration_s:g} s")
     p.print_usage(sys.stderr)
     return 2
 

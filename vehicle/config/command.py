@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from vehicle.commands import Command, config_error_exit, parser
-from vehicle.config.schema import ConfigError, example_yaml, load_file
+from vehicle.commands import Command, check_file, parser
+from vehicle.config.schema import example_yaml, load_file
 from vehicle.config.vehicle_config import VehicleConfig
 
 TITLE = """cotrack vehicle config: everything one AUV's flight software needs.
@@ -24,12 +24,8 @@ def _main(argv: list[str]) -> int:
         sys.stdout.write(example_yaml(VehicleConfig, TITLE))
         return 0
     if a.action == "check" and a.file:
-        try:
-            cfg = load_file(VehicleConfig, a.file)
-        except ConfigError as exc:
-            return config_error_exit(exc)
-        print(f"{a.file}: ok (vehicle {cfg.id} of team {cfg.team})")
-        return 0
+        return check_file(a.file, lambda path: load_file(VehicleConfig, path),
+                          lambda cfg: f"vehicle {cfg.id} of team {cfg.team}")
     p.print_usage(sys.stderr)
     return 2
 
