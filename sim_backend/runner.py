@@ -32,6 +32,7 @@ from vehicle.log import LogWriter
 from vehicle.main import build_vehicle
 from vehicle.node import VehicleNode
 from vehicle.scheduler import Scheduler
+from vehicle.topside import TopsideNode
 
 LOG_NAME = run_dir.LOG_NAME
 
@@ -96,7 +97,7 @@ class Simulation:
         self.hal = Hal(self.clock, rng, self.devices)
         self.world_bus = Bus("world", self.clock, log)
         self.world_sched = Scheduler(self.world_bus, strict=True)
-        self.buses = {v.id: Bus(f"v{v.id}", self.clock, log) for v in scenario.vehicles}
+        self.buses = {vid: Bus(f"v{vid}", self.clock, log) for vid in scenario.team}
         self.scheds = {vid: Scheduler(bus, strict=True) for vid, bus in self.buses.items()}
         self.world = World(scenario, self.world_bus, self.buses, rng)
         self.world.topic_comms = comms == "fast"
@@ -112,7 +113,7 @@ class Simulation:
         self._tmp = tempfile.TemporaryDirectory(prefix="cotrack-sim-")
         auth = scenario.vehicle.comms.authenticate
         key_file = (scenario.vehicle.comms.key_file or self._team_key_file()) if auth else ""
-        overrides: dict[int, dict[str, str]] = {v.id: {} for v in scenario.vehicles}
+        overrides: dict[int, dict[str, str]] = {vid: {} for vid in scenario.team}
         for module in level_modules(comms, fidelity, nav, autopilot):
             for vid, devs in importlib.import_module(module).attach(self).items():
                 overrides[vid].update(devs)
@@ -122,15 +123,20 @@ class Simulation:
                               f"(--comms {comms}, --fidelity {fidelity}, --nav {nav}, --autopilot {autopilot}: "
                               f"{sorted(self.faulted_kinds) or 'none'})", unused[0])
         self.vehicles = {}
-        for v in scenario.vehicles:
-            cfg = scenario.vehicle_config(v)
+        configs = [scenario.vehicle_config(v) for v in scenario.vehicles]
+        if scenario.topside.id:
+            configs.append(scenario.topside_config())
+        for cfg in configs:
             cfg = replace(cfg, comms=replace(cfg.comms, key_file=key_file))
-            if overrides[v.id]:
-                cfg = replace(cfg, devices=replace(cfg.devices, **overrides[v.id]))  # type: ignore[arg-type]
-            if telemetry is not None and v.id in with_telemetry:
+            if overrides[cfg.id]:
+                cfg = replace(cfg, devices=replace(cfg.devices, **overrides[cfg.id]))  # type: ignore[arg-type]
+            if telemetry is not None and cfg.id in with_telemetry:
                 cfg = telemetry.configure(cfg)
-            self.vehicles[v.id] = build_vehicle(cfg, self.hal, self.buses[v.id], self.scheds[v.id], scenario.name)
-        self.nodes: dict[int, VehicleNode] = {vid: veh.node for vid, veh in self.vehicles.items()}
+            self.vehicles[cfg.id] = build_vehicle(cfg, self.hal, self.buses[cfg.id], self.scheds[cfg.id], scenario.name)
+        self.nodes: dict[int, VehicleNode] = {vid: veh.node for vid, veh in self.vehicles.items()
+                                              if isinstance(veh.node, VehicleNode)}
+        self.topside: TopsideNode | None = next((veh.node for veh in self.vehicles.values()
+                                                 if isinstance(veh.node, TopsideNode)), None)
         self.order: list[Scheduler] = [ws, *self.scheds.values()]
         self.stopped_at_s: float | None = None  # set when the log failed and the run stopped
 

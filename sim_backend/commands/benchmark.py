@@ -22,6 +22,8 @@ BENCHMARKS = {
     "comms": ("sim_backend.benchmarks.comms", "mission metrics against packet loss and send interval"),
     "soak": ("sim_backend.benchmarks.soak", "an 8 h simulated mission: peak memory, its growth, log size per hour"),
     "onboard": ("sim_backend.benchmarks.onboard", "CPU of each cotrack run process on the bench at real time"),
+    "nav": ("sim_backend.benchmarks.nav", "navigation error: dead reckoning, AUV ranging, topside; current, "
+                                          "sound speed; surfacing defaults"),
     "nav-devices": ("sim_backend.benchmarks.nav_devices", "CPU cost of wire-level GPS and compass (--nav wire)"),
     "setpoints": ("sim_backend.benchmarks.setpoints",
                   "MAVLink setpoint forms on the ArduSub SITL: heading, speed and depth responses"),
@@ -38,10 +40,11 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--trials", type=int, default=300, help="beamformer: Monte Carlo trials per cell")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--duration", type=float, default=3600.0, help="nav-devices: simulated seconds per run")
-    p.add_argument("--seeds", type=int, default=3, help="comms: seeds per cell")
     p.add_argument("--hours", type=float, default=8.0, help="soak: simulated hours")
     p.add_argument("--pace", type=float, default=1.0, help="onboard: the bench's pace")
     p.add_argument("--seconds", type=float, default=60.0, help="onboard: host seconds measured")
+    p.add_argument("--seeds", type=int, default=3, help="comms, nav: seeds per cell")
+    p.add_argument("--sections", default="123", help="nav: which tables (1 submerged, 2 acceptance, 3 surfacing)")
     p.add_argument("--fidelity", choices=sorted(FIDELITIES), default="bearing", help="sim-speed: array fidelity")
     p.add_argument("--no-sitl", action="store_true", help="autopilot: leave the ArduSub SITL out")
     p.add_argument("--comms", choices=sorted(COMMS_LEVELS),
@@ -58,6 +61,8 @@ def _main(argv: list[str]) -> int:
         table = mod.run(scenario=a.scenario, pace=a.pace, seconds=a.seconds)
     elif a.name == "soak":
         table = mod.run(hours=a.hours, scenario=a.scenario, seed=a.seed, comms=a.comms or "modem")
+    elif a.name == "nav":
+        table = mod.run(seeds=a.seeds, sections=a.sections)
     elif a.name == "autopilot":
         table = mod.run(scenario=a.scenario, sitl=not a.no_sitl)
     elif a.name == "setpoints":

@@ -19,6 +19,7 @@ from drivers.gcs_mavlink.link import endpoint_uri
 from sim_backend import run_dir
 from sim_backend.faults import FaultPlan
 from sim_backend.metrics import compute_metrics
+from sim_backend.nav_metrics import navigation_summary
 from sim_backend.run_dir import OutputError
 from sim_backend.runner import AUTOPILOT_LEVELS, COMMS_LEVELS, FIDELITIES, NAV_LEVELS, run_scenario
 from sim_backend.scenario import Scenario, load_scenario
@@ -133,10 +134,12 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
                           f"{res.log_error}; the log holds {kept} up to then, readable "
                           f"('cotrack metrics {out}' scores it once there is room)", run_dir.EXIT_RUNTIME)
     m = compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
+    nav = navigation_summary(res.log_path, (sc.current_north_mps, sc.current_east_mps))
     metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity, "nav": a.nav,
                "autopilot": a.autopilot,
                "duration_s": sc.duration_s, "wall_s": res.wall_s,
-               "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, "complete": True, **m}
+               "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, "complete": True, **m,
+               "navigation": nav}
     run_dir.write_metrics(out, metrics)
     figures: list[Path] = []
     if not a.no_plots:
@@ -152,6 +155,8 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
           f"({metrics['realtime_factor']:.0f} x real time)")
     for line in run_dir.describe(m):
         print(line)
+    print("  navigation error " + ", ".join(f"v{k} rms {d['rms_m']:.1f} m, final {d['final_m']:.1f} m"
+                                             for k, d in nav.items()))
     print(f"  wrote {out / run_dir.SCENARIO_NAME}, {res.log_path}, {out / run_dir.METRICS_NAME}"
           + "".join(f", {f}" for f in figures))
     return 0

@@ -6,8 +6,8 @@ virtual serial line registered as ``sim://v<id>/gps`` (reopenable, as a port is)
 ground: speed through the water along the heading plus the current), and one world task that steps
 every emulator once a second (the receiver's epochs fall on whole UTC seconds). The scenario's
 ``sensors.gps_std_m`` is the emulator's noise per axis and ``max(0.5, std / 1.5)`` its HDOP, as at
-topic level; the fix is lost below 0.5 m. The world stops publishing ``gps`` itself: the vehicle's
-fixes come from the real driver (``drivers/gps_nmea``).
+topic level (a topside node's: ``topside.gps_std_m``); the fix is lost below 0.5 m. The world
+stops publishing ``gps`` itself: the vehicle's fixes come from the real driver (``drivers/gps_nmea``).
 
 :class:`GpsRig` is one emulator and the real driver on their own bus outside a mission, for the
 driver's contract tests.
@@ -52,14 +52,18 @@ def attach(sim: Any) -> dict[int, dict[str, str]]:
     sc = sim.sc
     std = sc.sensors.gps_std_m
     emus: dict[int, GpsEmulator] = {}
-    for body in sim.world.bodies:
+    current = (sc.current_north_mps, sc.current_east_mps)
+    for body in sim.world.comms_nodes:  # the AUVs and the topside node
         vid = body.spec.id
+        topside = body is sim.world.topside
         host, dev = serial_line(f"sim://v{vid}/gps", f"emulator://v{vid}/gps")
         sim.devices.register_stream(f"v{vid}/gps", host)
-        emus[vid] = GpsEmulator(_truth(body, (sc.current_north_mps, sc.current_east_mps)),
+        body_std = sc.topside.gps_std_m if topside else std
+        # the topside drifts with the wind (its state's speed and heading), not with the current
+        emus[vid] = GpsEmulator(_truth(body, (0.0, 0.0) if topside else current),
                                 (body.cfg.datum_lat_deg, body.cfg.datum_lon_deg),
                                 sim.hal.rng.stream(f"world.gps_nmea.v{vid}"), dev,
-                                mission_settings(std), GpsFaults(noise_std_m=std))
+                                mission_settings(body_std), GpsFaults(noise_std_m=body_std))
     sim.attachments[ATTACHMENT] = emus
     sim.world.topic_gps = False
     clock = sim.clock
