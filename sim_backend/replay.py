@@ -39,6 +39,7 @@ from vehicle.config.schema import load_file
 from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.log import LogWriter, read_log
 from vehicle.main import Vehicle, build_vehicle
+from vehicle.node import VehicleNode
 from vehicle.onboard import persist
 from vehicle.scheduler import Scheduler
 
@@ -289,7 +290,7 @@ def replay(run_dir: Path, out_dir: Path, until_s: float | None = None) -> Replay
     hal = Hal(clock, RngFactory(int(info.get("seed", 1))), devices)
     vehicle = build_vehicle(cfg, hal, bus, sched, str(run_dir / "config.yaml"))
     resumed = run_dir / "resumed-state.json"
-    if info.get("resumed") and resumed.is_file():
+    if info.get("resumed") and resumed.is_file() and isinstance(vehicle.node, VehicleNode):
         persist.resume(vehicle.node, json.loads(resumed.read_text()), "replayed resume")
     marks: set[tuple[float, int, str]] = set()  # (time, place among the frame's ready polls, driver)
     last = t0

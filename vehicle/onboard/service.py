@@ -42,6 +42,7 @@ from vehicle.config.errors import Described
 from vehicle.config.schema import ConfigError
 from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.main import build_vehicle
+from vehicle.node import VehicleNode
 from vehicle.onboard import persist
 from vehicle.onboard.devicecheck import missing_devices
 from vehicle.onboard.recording import RecordingDevices, device_names
@@ -105,7 +106,7 @@ class Service:
         self.vehicle = build_vehicle(cfg, self.hal, bus, self.sched, str(config_path))
         self.node = self.vehicle.node
         self.resumed = state is not None
-        if state is not None:
+        if state is not None and isinstance(self.node, VehicleNode):
             persist.resume(self.node, state, self.resume_note)
             persist.save(self.run_dir / "resumed-state.json", state)  # what a replay of this run starts from
         self.start_s = clock.now_s()
@@ -176,7 +177,8 @@ class Service:
 
     def _persist(self) -> None:
         try:
-            persist.save(self.state_path, persist.snapshot(self.node))
+            if isinstance(self.node, VehicleNode):  # a topside node has no mission state to resume
+                persist.save(self.state_path, persist.snapshot(self.node))
         except OSError as exc:
             self.event("error", "persist", f"{self.state_path}: {exc.strerror or exc}")
 
@@ -185,9 +187,13 @@ class Service:
         nav = self.bus.latest(T.NAV)
         where = f"nav {nav.source} std {nav.pos_std_m:.0f} m" if nav else "no navigation"
         states = ", ".join(f"{d.name} {d.state.value}" for d in self.vehicle.drivers.values())
-        text = (f"v{self.cfg.id} {node.mission.phase}: {where}; {node.tracker.updates} bearings used, "
-                f"{node.link.received} packets in, {node.link.sent} out; devices: {states or 'none'}; "
-                f"failsafe: {node.failsafe.summary()}")
+        if isinstance(node, VehicleNode):
+            text = (f"v{self.cfg.id} {node.mission.phase}: {where}; {node.tracker.updates} bearings used, "
+                    f"{node.link.received} packets in, {node.link.sent} out; devices: {states or 'none'}; "
+                    f"failsafe: {node.failsafe.summary()}")
+        else:
+            text = (f"topside {self.cfg.id}: {where}; {node.link.received} packets in, {node.link.sent} out; "
+                    f"devices: {states or 'none'}")
         self.notifier.status(text)
         self.bus.publish(T.EVENT, T.ServiceEvent(self.clock.now_s(), "info", "status", text))
         self.bus.publish(T.HEALTH, self.log.health(self.clock.now_s()))
@@ -222,11 +228,12 @@ class Service:
         self.stop_reason = reason
         self.info["stop_t_s"] = self.clock.now_s()  # the last frame before the stop (a replay ends there)
         self.clock.set_frame(self.clock.real_now_s())
-        fs = self.node.failsafe
-        fs.request_stop(self.sc.stop_action)
-        last = self.bus.latest(T.COMMAND)
-        cmd = T.Command(self.clock.now_s(), 0.0, 0.0, last.depth_m if last else 0.0, self.node.mission.phase)
-        self.bus.publish(T.COMMAND, fs.filter(cmd))
+        if isinstance(self.node, VehicleNode):  # a topside node commands nothing: it only stops
+            fs = self.node.failsafe
+            fs.request_stop(self.sc.stop_action)
+            last = self.bus.latest(T.COMMAND)
+            cmd = T.Command(self.clock.now_s(), 0.0, 0.0, last.depth_m if last else 0.0, self.node.mission.phase)
+            self.bus.publish(T.COMMAND, fs.filter(cmd))
         self.stop_at_s = self.clock.now_s() + self.sc.stop_grace_s
         self.event("info", "service", f"stopping ({reason}): {self.sc.stop_action}")
         self.notifier.stopping(f"stopping ({reason})")
