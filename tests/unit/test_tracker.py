@@ -236,10 +236,13 @@ def test_constant_velocity_start_hold_and_release() -> None:
     assert not best.velocity_free and best.x[2:] == [0.0, 0.0]
 
 
-def test_an_unresolved_teammate_estimate_is_not_fused() -> None:
-    tr = _resolved((0.0, 100.0), 4.0)
-    out = tr.fuse([TeammateEstimate(2, [1.0, 100.0], [[4.0, 0.0], [0.0, 4.0]], False)])
-    assert out.senders == () and out.rejected == (2,) and tr.best().x == [0.0, 100.0]  # type: ignore[union-attr]
+def test_an_unresolved_teammate_estimate_is_fused_only_into_a_mature_own_estimate() -> None:
+    est = TeammateEstimate(2, [1.0, 100.0], [[4.0, 0.0], [0.0, 4.0]], False)
+    young = _resolved((0.0, 100.0), 0.5 * CFG.unresolved_fusion_max_std_m**2 + 1.0)  # std above the limit
+    out = young.fuse([est])
+    assert out.senders == () and out.rejected == (2,) and young.best().x == [0.0, 100.0]  # type: ignore[union-attr]
+    mature = _resolved((0.0, 100.0), 0.5 * CFG.unresolved_fusion_max_std_m**2 - 1.0)
+    assert mature.fuse([est]).senders == (2,)
 
 
 # ------------------------------------------------------------------ model-error terms

@@ -99,6 +99,9 @@ class TrackerConfig:
     fusion: str = param("ci", choices=("ci", "paper", "information"),
                         help="teammate estimates: covariance intersection, the paper's mean (eq. 5), or the "
                              "information sum (double counts correlated estimates)")
+    unresolved_fusion_max_std_m: float = param(20.0, unit="m", lo=0.0, hi=10000.0,
+                                               help="a teammate estimate whose side is unresolved is fused only "
+                                                    "into an own estimate with a position std below this")
     ci_criterion: str = param("det", choices=("det", "trace"), help="covariance intersection minimizes det or trace")
     gate_reset_count: int = param(10, lo=1, hi=10000,
                                   help="after this many gated bearings in a row the covariance is inflated")

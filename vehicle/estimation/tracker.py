@@ -338,9 +338,10 @@ class MirrorTracker:
         """Fuse every gated teammate estimate into the reported hypothesis (``cfg.fusion``:
         covariance intersection, the paper's mean, or the information sum). A resolved
         teammate estimate consistent with one mirror hypothesis only resolves the side
-        first; then only resolved estimates within the gate are fused (an unresolved one
-        is the likelier of two mirror images: measured, claytor-lake at 0.3 m/s seed 5, a
-        128 m pull that lost the source)."""
+        first; then the estimates within the gate are fused, an unresolved one (the likelier
+        of two mirror images) only into an own estimate whose position std is below
+        ``unresolved_fusion_max_std_m`` (measured, claytor-lake at 0.3 m/s seed 5: a 128 m
+        pull of a 70 m-std estimate that lost the source)."""
         reported = self.best()
         own_P = reported.P if reported is not None else None
         estimates = sorted((fu.align(e, self.source, self.t_s, own_P) for e in estimates), key=lambda e: e.sender)
@@ -360,9 +361,11 @@ class MirrorTracker:
         if own is None or not estimates:
             return FusionOutcome((), tuple(e.sender for e in estimates), 0.0, resolved_by)
         used, dropped = [], []
+        # a teammate's unresolved estimate may be the mirror image: only into a mature own estimate
+        mature = own.P[0][0] + own.P[1][1] <= self.cfg.unresolved_fusion_max_std_m ** 2
         for est in estimates:
-            # an unresolved side, own or the teammate's, means either may be the mirror image
-            if not (self.resolved_side and est.side_resolved) or self._distance(own, est) > self.cfg.fusion_gate_sigma:
+            if (not self.resolved_side or not (est.side_resolved or mature)
+                    or self._distance(own, est) > self.cfg.fusion_gate_sigma):
                 dropped.append(est.sender)
             else:
                 used.append(est)
