@@ -1,5 +1,5 @@
 """Source tracker: the GEKF (paper eq. 4) on two mirror hypotheses until the side is known,
-and fusion of teammates' estimates by averaging (paper eq. 5).
+and fusion of teammates' estimates (paper eq. 5; ``fusion.py`` for the rules).
 
 A straight ULA cannot tell port from starboard (math.md 2.2). At the first usable bearing
 the tracker starts one hypothesis on each side, at the configured range guess; both are
@@ -7,6 +7,20 @@ updated with every bearing and their predictive log-likelihoods accumulate. The 
 resolved when the log-likelihood ratio passes ``resolve_llr`` (the vehicle's own turns
 separate the mirror images), or when a teammate's resolved estimate is consistent with
 one hypothesis only. Until then the more likely hypothesis is reported.
+
+The state is the source model's (``source_model.py``): position (north_m, east_m), and
+for the constant-velocity model the velocity (m/s) in components 2 and 3, which a start
+or restart sets to 0 with ``initial_velocity_std_mps``.
+
+Teammates' estimates arrive as position, position covariance and (when the sender's
+model has one) velocity, stamped with the sender's time. They are time-aligned to the own
+filter time with the source model (the position moved on by the sent velocity; the
+position covariance grown by the model's process noise and, for a sent velocity, by
+dt^2 times the own velocity covariance, since the packet carries no velocity covariance),
+gated, and fused by ``tracker.fusion``. The position is what CI and the information sum
+fuse (``H = [I 0]``, ``fusion.covariance_intersection``): a velocity without covariance
+cannot be fused consistently; it enters the own velocity through the own position-velocity
+cross-covariance, and the mean of ``paper`` averages it.
 """
 
 from __future__ import annotations
@@ -15,12 +29,19 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vehicle.config.vehicle_config import TrackerConfig
-from vehicle.estimation import smallmat as sm
-from vehicle.estimation.bearing_model import NoiseModel
+from vehicle.estimation import fusion as fu
+from vehicle.estimation import model_error as me
+from vehicle.estimation.bearing_model import NoiseModel, variance
+from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.gekf import GekfSettings, UpdateResult, negative_log_likelihood, update
-from vehicle.estimation.source_model import RandomWalkSource
+from vehicle.estimation.source_model import RandomWalkSource, SourceModel
 from vehicle.geometry import wrap_pi
+
+HOLD_AGAIN = 3.0  # a released velocity is held again when the position std exceeds this times the release std
+OUTLIER_WEIGHT = 0.01  # predictive density of a bearing: (1 - w) N(zeta; 0, S) + w / pi (an outlier floor)
 
 
 @dataclass
@@ -30,14 +51,7 @@ class Hypothesis:
     P: list[list[float]]
     log_likelihood: float = 0.0
     updates: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class TeammateEstimate:
-    sender: int
-    x: list[float]
-    P: list[list[float]]
-    side_resolved: bool
+    velocity_free: bool = False  # constant velocity: the velocity is no longer held (MirrorTracker._hold)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,7 +77,7 @@ class MirrorTracker:
     cfg: TrackerConfig
     noise: NoiseModel
     max_abs_h_rad: float
-    source: RandomWalkSource = field(default_factory=RandomWalkSource)
+    source: SourceModel = field(default_factory=RandomWalkSource)
     hypotheses: list[Hypothesis] = field(default_factory=list)
     t_s: float | None = None
     resolved_side: int = 0
@@ -79,14 +93,23 @@ class MirrorTracker:
     last_update_t_s: float = -math.inf
     adoptions: int = 0
     memory: deque[StoredBearing] = field(default_factory=deque)
+    last_loglik: float | None = None  # robust predictive log-likelihood of the last bearing (reported hypothesis)
+    last_bearing_t_s: float | None = None
+    nav_var_m2: float | None = None
 
     def __post_init__(self) -> None:
-        self.settings = GekfSettings(variant=self.cfg.variant, noise_source=self.cfg.noise_source)  # type: ignore[arg-type]
+        rel = self.cfg.sound_speed_std_mps / self.cfg.sound_speed_nominal_mps
+        self.settings = GekfSettings(variant=self.cfg.variant, noise_source=self.cfg.noise_source,  # type: ignore[arg-type]
+                                     angular_info=self.cfg.angular_variance_info, sine_scale_var=rel * rel)
 
     # ------------------------------------------------------------------ state
     @property
     def started(self) -> bool:
         return bool(self.hypotheses)
+
+    @property
+    def model_name(self) -> str:
+        return self.source.name
 
     def best(self) -> Hypothesis | None:
         """The resolved side's hypothesis, or the more likely one while unresolved."""
@@ -127,10 +150,16 @@ class MirrorTracker:
                 hyp.x, hyp.P = self.source.predict(hyp.x, hyp.P, dt)
         self.t_s = t_s if self.t_s is None else max(self.t_s, t_s)
 
-    def start(self, t_s: float, h: float, q_n: float, q_e: float, psi: float, range_m: float | None = None) -> None:
-        """Two mirror hypotheses from the first usable bearing (math.md 2.2)."""
+    def start(self, t_s: float, h: float, q_n: float, q_e: float, psi: float, range_m: float | None = None,
+              g_measured: float | None = None) -> None:
+        """Two mirror hypotheses from the first usable bearing (math.md 2.2), ``initial_range_std_m``
+        along the line of sight and across it ``initial_cross_std_m`` or, with the bearing's
+        measured inverse SNR, the range guess times the bearing's std if that is more (a
+        bearing at the detection edge near endfire has a std of 20-30 deg)."""
         r0 = self.cfg.initial_range_m if range_m is None else range_m
         sr, sc = self.cfg.initial_range_std_m, self.cfg.initial_cross_std_m
+        if g_measured is not None and g_measured > 0.0 and math.isfinite(g_measured):
+            sc = max(sc, r0 * math.sqrt(variance(self.noise, h, g_measured)[0]))
         self.hypotheses = []
         for side in (1, -1):
             beta = psi + side * (h + 0.5 * math.pi)
@@ -139,33 +168,77 @@ class MirrorTracker:
             # covariance: sr along the line of sight, sc across it
             P = [[sr * sr * ln * ln + sc * sc * le * le, (sr * sr - sc * sc) * ln * le],
                  [(sr * sr - sc * sc) * ln * le, sr * sr * le * le + sc * sc * ln * ln]]
+            x, P = self._widen(x, P)
             self.hypotheses.append(Hypothesis(side, x, P))
         self.t_s = t_s
+        self.last_bearing_t_s = t_s
         self.psi_start = psi
         self.turn_span_rad = 0.0
         self.resets_since_start = 0
         self.resolved_side = 0
         self.resolved_how = ""
 
-    def update(self, t_s: float, z: float, g_measured: float, q_n: float, q_e: float, psi: float) -> str:
-        """One bearing. Returns "ok" or the reason it was rejected."""
+    def _widen(self, x: list[float], P: list[list[float]]) -> tuple[list[float], list[list[float]]]:
+        """A start: held velocity (``_hold``)."""
+        return me.widen(x, P, self.source.dim, self.cfg.cv_hold_velocity_std_mps)
+
+    def _hold(self, hyp: Hypothesis, x: list[float], P: list[list[float]]) -> None:
+        """Set ``hyp``'s state, the velocity held at 0 (``cv_hold_velocity_std_mps``) while the
+        hypothesis is not released (``model_error``, the CV start-up rule): released once the
+        side is resolved and the position std falls below ``cv_release_pos_std_m``, when
+        the velocity gets its prior ``initial_velocity_std_mps`` (with the velocity free, the
+        mirror hypothesis can follow the vehicle's turns and the side is never resolved:
+        measured at 0.16 m/s, claytor-lake seed 1); held again only if the std grows past
+        ``HOLD_AGAIN`` times the release std (a lost estimate), so the rule does not flap."""
+        release = self.cfg.cv_release_pos_std_m
+        if len(x) >= 4:
+            var = P[0][0] + P[1][1]
+            if not hyp.velocity_free and var <= release**2 and self.resolved_side:
+                hyp.velocity_free = True
+                x, P = me.widen(x[:2], [row[:2] for row in P[:2]], len(x), self.cfg.initial_velocity_std_mps)
+            elif hyp.velocity_free and var > (HOLD_AGAIN * release) ** 2:
+                hyp.velocity_free = False
+            if not hyp.velocity_free:
+                x, P = me.widen(x[:2], [row[:2] for row in P[:2]], len(x), self.cfg.cv_hold_velocity_std_mps)
+        hyp.x, hyp.P = x, P
+
+    def set_side(self, side: int, how: str) -> None:
+        """Report the hypothesis on ``side`` from now on (a side known by other means)."""
+        for hyp in self.hypotheses:
+            if hyp.side == side:
+                self._keep(hyp, how)
+
+    def update(self, t_s: float, z: float, g_measured: float, q_n: float, q_e: float, psi: float,
+               nav_std_m: float | None = None) -> str:
+        """One bearing. Returns "ok" or the reason it was rejected. ``nav_std_m``: the own
+        position's std (``NavState.pos_std_m``), whose growth widens the source
+        (``cfg.nav_uncertainty``); the bearing counts for less when bearing errors are
+        correlated (``cfg.bearing_correlation_s``; both in ``model_error``)."""
+        scale = self._correlation_scale(t_s)
         self.predict(t_s)
+        self._add_nav_variance(nav_std_m)
         accepted = 0
         reason = "ok"
+        reported = self.best()
+        self.last_loglik = None
         for hyp in self.hypotheses:
-            res: UpdateResult = update(hyp.x, hyp.P, z, q_n, q_e, psi, self.noise, self.settings, g_measured)
+            res: UpdateResult = update(hyp.x, hyp.P, z, q_n, q_e, psi, self.noise, self.settings, g_measured,
+                                       True, scale)
             if res.log_likelihood != 0.0 or res.accepted:
                 hyp.log_likelihood += res.log_likelihood
+                if hyp is reported:
+                    self.last_loglik = float(np.logaddexp(math.log1p(-OUTLIER_WEIGHT) + res.log_likelihood,
+                                                          math.log(OUTLIER_WEIGHT / math.pi)))
             if res.accepted and math.hypot(res.x[0] - q_n, res.x[1] - q_e) < self.cfg.min_range_m:
                 res = UpdateResult(hyp.x, hyp.P, False, "too_close", 0.0, 0.0, 0.0, 0.0, "none")
             if res.accepted:
-                hyp.x, hyp.P = res.x, res.P
+                self._hold(hyp, res.x, res.P)
                 hyp.updates += 1
                 accepted += 1
             elif reason == "ok":
                 reason = res.reason
         if reason == "nonfinite_prior":  # cannot happen by arithmetic; recover rather than stay stuck
-            self.start(t_s, z, q_n, q_e, psi)
+            self.start(t_s, z, q_n, q_e, psi, g_measured=g_measured)
             self.restarts += 1
             return "restart"
         if accepted:
@@ -188,19 +261,37 @@ class MirrorTracker:
                         # widening (a wrong side, a wrong range): start over from this bearing
                         best = self.best()
                         r = math.hypot(best.x[0] - q_n, best.x[1] - q_e) if best else self.cfg.initial_range_m
-                        self.start(t_s, z, q_n, q_e, psi, r)
+                        self.start(t_s, z, q_n, q_e, psi, r, g_measured)
                         self.restarts += 1
                         return "restart"
                     self._inflate(q_n, q_e)
         return reason
 
+    def _add_nav_variance(self, nav_std_m: float | None) -> None:
+        """The growth of the own navigation variance since the last bearing (``model_error``)."""
+        if nav_std_m is None or not self.cfg.nav_uncertainty or not math.isfinite(nav_std_m):
+            return
+        last, self.nav_var_m2 = self.nav_var_m2, nav_std_m * nav_std_m
+        if last is not None and self.nav_var_m2 > last:  # a fix (the variance falls) moves nothing
+            for hyp in self.hypotheses:
+                hyp.P = me.add_position_variance(hyp.P, self.nav_var_m2 - last)
+
+    def _correlation_scale(self, t_s: float) -> float:
+        """The variance inflation of this bearing for correlated bearing errors (``model_error``)."""
+        last, self.last_bearing_t_s = self.last_bearing_t_s, t_s
+        return 1.0 if last is None else me.correlation_scale(t_s - last, self.cfg.bearing_correlation_s)
+
     def _inflate(self, q_n: float, q_e: float) -> None:
         """Track maintenance: a run of gated bearings means the estimate is confidently
         wrong; widen its covariance so that bearings are taken again."""
+        add_v = (0.5 * self.cfg.initial_velocity_std_mps) ** 2
         for hyp in self.hypotheses:
             r = math.hypot(hyp.x[0] - q_n, hyp.x[1] - q_e)
             add = max(self.cfg.initial_cross_std_m, 0.25 * r) ** 2
-            hyp.P = [[hyp.P[0][0] + add, hyp.P[0][1]], [hyp.P[1][0], hyp.P[1][1] + add]]
+            P = [list(row) for row in hyp.P]
+            for i in range(len(P)):
+                P[i][i] += add if i < 2 else add_v
+            hyp.P = P
         self.gated_in_a_row = 0
         self.covariance_resets += 1
         self.resets_since_start += 1
@@ -250,20 +341,19 @@ class MirrorTracker:
 
     # ------------------------------------------------------------------ fusion (eq. 5)
     def _distance(self, hyp: Hypothesis, est: TeammateEstimate) -> float:
-        """Mahalanobis distance between an own hypothesis and a teammate's estimate."""
-        d = [est.x[0] - hyp.x[0], est.x[1] - hyp.x[1]]
-        S = [[hyp.P[0][0] + est.P[0][0], hyp.P[0][1] + est.P[0][1]],
-             [hyp.P[1][0] + est.P[1][0], hyp.P[1][1] + est.P[1][1]]]
-        L = sm.cholesky(sm.repair_spd(S))
-        if L is None:
-            return math.inf
-        y = sm.chol_solve(L, d)
-        return math.sqrt(max(0.0, d[0] * y[0] + d[1] * y[1]))
+        return fu.distance(hyp.x, hyp.P, est)
 
     def fuse(self, estimates: list[TeammateEstimate]) -> FusionOutcome:
-        """Average the own estimate with every gated teammate estimate (paper eq. 5).
-        A resolved teammate estimate consistent with one mirror hypothesis only resolves
-        the side first; then the gate drops mirror-side and outlying estimates."""
+        """Fuse every gated teammate estimate into the reported hypothesis (``cfg.fusion``:
+        covariance intersection, the paper's mean, or the information sum). A resolved
+        teammate estimate consistent with one mirror hypothesis only resolves the side
+        first; then the estimates within the gate are fused, an unresolved one (the likelier
+        of two mirror images) only into an own estimate whose position std is below
+        ``unresolved_fusion_max_std_m`` (measured, claytor-lake at 0.3 m/s seed 5: a 128 m
+        pull of a 70 m-std estimate that lost the source)."""
+        reported = self.best()
+        own_P = reported.P if reported is not None else None
+        estimates = sorted((fu.align(e, self.source, self.t_s, own_P) for e in estimates), key=lambda e: e.sender)
         resolved_by: int | None = None
         if len(self.hypotheses) == 2 and not self.resolved_side:
             for est in estimates:
@@ -280,9 +370,12 @@ class MirrorTracker:
         if own is None or not estimates:
             return FusionOutcome((), tuple(e.sender for e in estimates), 0.0, resolved_by)
         used, dropped = [], []
+        # a teammate's unresolved estimate may be the mirror image: only into a mature own estimate
+        mature = own.P[0][0] + own.P[1][1] <= self.cfg.unresolved_fusion_max_std_m ** 2
         for est in estimates:
-            if not self.resolved_side or self._distance(own, est) > self.cfg.fusion_gate_sigma:
-                dropped.append(est.sender)  # unresolved own side: averaging could mix mirror images
+            if (not self.resolved_side or not (est.side_resolved or mature)
+                    or self._distance(own, est) > self.cfg.fusion_gate_sigma):
+                dropped.append(est.sender)
             else:
                 used.append(est)
         if not used:
@@ -290,11 +383,14 @@ class MirrorTracker:
             if adopted and resolved_by is None and self.resolved_how == "teammate":
                 resolved_by = adopted
             return FusionOutcome((), tuple(dropped), 0.0, resolved_by, adopted)
-        k = 1.0 / (1 + len(used))
-        new = [k * (own.x[i] + sum(e.x[i] for e in used)) for i in range(len(own.x))]
-        shift = math.hypot(new[0] - own.x[0], new[1] - own.x[1])
-        own.x = new
-        return FusionOutcome(tuple(e.sender for e in used), tuple(dropped), shift, resolved_by)
+        x0, x1 = own.x[0], own.x[1]
+        self._combine(own, used)
+        return FusionOutcome(tuple(e.sender for e in used), tuple(dropped),
+                             math.hypot(own.x[0] - x0, own.x[1] - x1), resolved_by)
+
+    def _combine(self, own: Hypothesis, used: list[TeammateEstimate]) -> None:
+        x, P = fu.combine(self.cfg.fusion, own.x, own.P, used, self.cfg.ci_criterion)  # type: ignore[arg-type]
+        self._hold(own, x, P)
 
     def _maybe_adopt(self, candidates: list[TeammateEstimate]) -> int:
         """Re-acquisition: a teammate's estimate that the gate dropped replaces the own one
@@ -318,8 +414,7 @@ class MirrorTracker:
                     best_id, best_nll, best_est = est.sender, nll, est
         if best_est is None:
             return 0
-        own.x = list(best_est.x) + own.x[2:]
-        own.P = [[2.0 * best_est.P[0][0], 2.0 * best_est.P[0][1]], [2.0 * best_est.P[1][0], 2.0 * best_est.P[1][1]]]
+        self._hold(own, *fu.adopted(own.x, own.P, best_est))
         if not self.resolved_side:
             self._keep(own, "teammate")
         else:

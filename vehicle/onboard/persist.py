@@ -32,7 +32,8 @@ import numpy as np
 
 from vehicle import topics as T
 from vehicle.config.vehicle_config import VehicleConfig
-from vehicle.estimation.tracker import Hypothesis, StoredBearing
+from vehicle.estimation.model_selection import ModelSelectingTracker, Tracker
+from vehicle.estimation.tracker import Hypothesis, MirrorTracker, StoredBearing
 from vehicle.node import VehicleNode
 from vehicle.observer import Copy
 
@@ -108,6 +109,41 @@ def _apply(obj: Any, state: dict[str, Any]) -> None:
             setattr(obj, k, new)
 
 
+def _mirror_state(tr: MirrorTracker) -> dict[str, Any]:
+    return {**_plain(tr), "hypotheses": [dataclasses.asdict(h) for h in tr.hypotheses],
+            "memory": [dataclasses.astuple(b) for b in tr.memory]}
+
+
+def _tracker_state(tr: Tracker) -> dict[str, Any]:
+    """A mirror tracker's state; with ``source_model: auto``, each model's and the selection's."""
+    if isinstance(tr, ModelSelectingTracker):
+        return {**_plain(tr), "models": {name: _mirror_state(t) for name, t in tr.trackers.items()}}
+    return _mirror_state(tr)
+
+
+def _restore_mirror(tr: MirrorTracker, trs: dict[str, Any]) -> None:
+    tr.hypotheses = [Hypothesis(int(h["side"]), list(h["x"]), [list(r) for r in h["P"]],
+                                float(h["log_likelihood"]), int(h["updates"]), bool(h.get("velocity_free", False)))
+                     for h in trs.get("hypotheses", []) if len(h["x"]) == tr.source.dim]
+    tr.memory = deque((StoredBearing(*map(float, b)) for b in trs.get("memory", [])), maxlen=tr.memory.maxlen)
+    _apply(tr, trs)
+
+
+def _restore_tracker(tr: Tracker, trs: dict[str, Any]) -> None:
+    """Only the state of the same model goes back: a saved 4-state (constant velocity) estimate
+    does not fit a 2-state tracker, and a model changed in the config starts afresh."""
+    if isinstance(tr, ModelSelectingTracker):
+        if "models" not in trs:
+            return
+        for name, t in tr.trackers.items():
+            _restore_mirror(t, trs.get("models", {}).get(name, {}))
+        _apply(tr, {k: v for k, v in trs.items() if k != "models"})
+        if tr.active_name not in tr.trackers:
+            tr.active_name = "random_walk"
+    elif "models" not in trs:
+        _restore_mirror(tr, trs)
+
+
 def snapshot(node: VehicleNode) -> dict[str, Any]:
     clock = node.bus.clock
     now, utc = clock.now_s(), clock.utc_s()
@@ -118,8 +154,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
         "t_s": now, "utc_s": utc, "mission_start_utc_s": utc - now,
         "mission": _plain(node.mission),
         "nav": _plain(node.nav),
-        "tracker": {**_plain(tr), "hypotheses": [dataclasses.asdict(h) for h in tr.hypotheses],
-                    "memory": [dataclasses.astuple(b) for b in tr.memory]},
+        "tracker": _tracker_state(tr),
         "observer": {"copies": [{"vehicle_id": c.vehicle_id, "state": list(c.state), "t_s": c.t_s,
                                  "last_packet_t_s": c.last_packet_t_s, "controls": [list(x) for x in c.controls]}
                                 for c in ob.copies.values()], **_plain(ob)},
@@ -136,11 +171,7 @@ def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     _apply(node.mission, state.get("mission", {}))
     _apply(node.nav, state.get("nav", {}))
     trs = state.get("tracker", {})
-    tr = node.tracker
-    tr.hypotheses = [Hypothesis(int(h["side"]), list(h["x"]), [list(r) for r in h["P"]],
-                                float(h["log_likelihood"]), int(h["updates"])) for h in trs.get("hypotheses", [])]
-    tr.memory = deque(StoredBearing(*map(float, b)) for b in trs.get("memory", []))
-    _apply(tr, trs)
+    _restore_tracker(node.tracker, trs)
     ob = node.observer
     obs = state.get("observer", {})
     _apply(ob, obs)
