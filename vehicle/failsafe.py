@@ -54,6 +54,9 @@ TURN_GAIN = 0.5  # rad/s per rad of heading error when steering to a target head
 MISSION_GRACE_S = 60.0
 
 
+NOT_DEVICES = frozenset({"navigation", "link", "log"})  # health records that are not a driver's
+
+
 @dataclass(frozen=True)
 class Condition:
     name: str
@@ -90,7 +93,11 @@ class Failsafe:
     def _on_health(self, h: T.Health) -> None:
         """Per component: its state and since when it has been down (not ``run`` for the
         autopilot; in connect/configure/recover for the others), kept across a
-        recover/configure cycle of failed reconnections."""
+        recover/configure cycle of failed reconnections. Only devices: the navigation filter's
+        and the link's records say where their numbers come from, not that a device is lost
+        (navigation has its own condition, on its std)."""
+        if h.component in NOT_DEVICES:
+            return
         if h.state == "run":
             self.left_run_s.pop(h.component, None)
         elif h.component not in self.left_run_s:

@@ -52,7 +52,10 @@ def test_a_snapshot_survives_json_and_a_fresh_node(tracking: Simulation) -> None
     assert fresh.tracker.best().P == node.tracker.best().P  # type: ignore[union-attr]
     assert fresh.observer.copies[2].state == node.observer.copies[2].state
     assert list(fresh.observer.copies[2].controls) == list(node.observer.copies[2].controls)
-    assert (fresh.nav.n, fresh.nav.e, fresh.nav.current_n) == (node.nav.n, node.nav.e, node.nav.current_n)
+    assert fresh.nav.ekf is not None and node.nav.ekf is not None  # the navigation filter: state and covariance
+    assert fresh.nav.ekf.x.tolist() == node.nav.ekf.x.tolist() and fresh.nav.ekf.P.tolist() == node.nav.ekf.P.tolist()
+    assert fresh.nav.history.between(350.0, 400.0) == node.nav.history.between(350.0, 400.0)
+    assert fresh.failsafe.active == node.failsafe.active and "device_lost:navigation" not in node.failsafe.active
     assert fresh.failsafe.abort == node.failsafe.abort and fresh.failsafe.abort is not None
     assert fresh.failsafe.stop_action is None  # a stop request belongs to the process that got it
 

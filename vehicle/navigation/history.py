@@ -10,6 +10,7 @@ measurement made between the last prediction and now).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -30,6 +31,23 @@ class DrHistory:
         self._rows: deque[tuple[float, float, float, float, float, float]] = deque()
         self.velocity_n = 0.0
         self.velocity_e = 0.0
+
+    def state(self) -> dict[str, object]:
+        """What a restarted process needs to place ranges through the last minutes (persisted state)."""
+        return {"rows": [list(r) for r in self._rows], "velocity": [self.velocity_n, self.velocity_e]}
+
+    def restore(self, state: dict[str, object]) -> None:
+        """Put back :meth:`state`; rows that are not six finite numbers in time order are dropped."""
+        rows: list[tuple[float, float, float, float, float, float]] = []
+        given = state.get("rows")
+        for r in given if isinstance(given, list) else []:
+            if (isinstance(r, list) and len(r) == 6 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in r)
+                    and (not rows or r[0] >= rows[-1][0])):
+                rows.append(tuple(float(v) for v in r))  # type: ignore[arg-type]
+        self._rows = deque(rows)
+        vel = state.get("velocity")
+        if isinstance(vel, list) and len(vel) == 2 and all(isinstance(v, (int, float)) for v in vel):
+            self.velocity_n, self.velocity_e = float(vel[0]), float(vel[1])
 
     def reset(self, t_s: float) -> None:
         self._rows.clear()

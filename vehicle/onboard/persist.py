@@ -24,7 +24,7 @@ import hashlib
 import json
 import math
 import os
-from collections import deque
+from collections import Counter, deque
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +34,15 @@ from vehicle import topics as T
 from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.estimation.model_selection import ModelSelectingTracker, Tracker
 from vehicle.estimation.tracker import Hypothesis, MirrorTracker, StoredBearing
+from vehicle.failsafe import Condition
+from vehicle.navigation.ekf import NavEkf
+from vehicle.navigation.navigator import Navigator
 from vehicle.node import VehicleNode
 from vehicle.observer import Copy
 
 VERSION = 1
 _SKIP = {"bus", "cfg", "datum", "noise", "source", "settings", "dyn", "hypotheses", "memory", "copies",
-         "stop_action", "start_s", "last_out", "abort", "hold_heading_rad"}
+         "stop_action", "start_s", "last_out", "abort", "hold_heading_rad", "ekf", "history", "active"}
 # (a stop request and the process start belong to one process; the rest are restored explicitly)
 
 
@@ -109,6 +112,27 @@ def _apply(obj: Any, state: dict[str, Any]) -> None:
             setattr(obj, k, new)
 
 
+def _nav_state(nav: Navigator) -> dict[str, Any]:
+    """The navigation filter's state and covariance, and the dead-reckoning history ranges are placed through."""
+    ekf = {"x": nav.ekf.x.tolist(), "P": nav.ekf.P.tolist()} if nav.ekf is not None else None
+    return {**_plain(nav), "ekf": ekf, "history": _value(nav.history.state())}
+
+
+def _restore_nav(nav: Navigator, ns: dict[str, Any]) -> None:
+    _apply(nav, ns)
+    counters = ns.get("counters")
+    if isinstance(counters, dict):
+        nav.counters = Counter({str(k): int(v) for k, v in counters.items() if isinstance(v, int)})
+    ekf = ns.get("ekf")
+    if isinstance(ekf, dict):
+        x, P = np.asarray(ekf.get("x", []), dtype=float), np.asarray(ekf.get("P", []), dtype=float)
+        n = len(x)
+        if n and P.shape == (n, n) and np.all(np.isfinite(x)) and np.all(np.isfinite(P)):
+            nav.ekf = NavEkf(x, P)
+    if isinstance(ns.get("history"), dict):
+        nav.history.restore(ns["history"])
+
+
 def _mirror_state(tr: MirrorTracker) -> dict[str, Any]:
     return {**_plain(tr), "hypotheses": [dataclasses.asdict(h) for h in tr.hypotheses],
             "memory": [dataclasses.astuple(b) for b in tr.memory]}
@@ -153,7 +177,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
         "version": VERSION, "vehicle_id": node.cfg.id, "mission_id": mission_id(node.cfg),
         "t_s": now, "utc_s": utc, "mission_start_utc_s": utc - now,
         "mission": _plain(node.mission),
-        "nav": _plain(node.nav),
+        "nav": _nav_state(node.nav),
         "tracker": _tracker_state(tr),
         "observer": {"copies": [{"vehicle_id": c.vehicle_id, "state": list(c.state), "t_s": c.t_s,
                                  "last_packet_t_s": c.last_packet_t_s, "controls": [list(x) for x in c.controls]}
@@ -161,6 +185,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
         "node": {"teammate_tracking": {str(k): v for k, v in node.teammate_tracking.items()},
                  "fusion_events": node.fusion_events},
         "failsafe": {**_plain(fs), "abort": dataclasses.asdict(fs.abort) if fs.abort else None,
+                     "active": {k: dataclasses.asdict(c) for k, c in fs.active.items()},
                      "last_out": _value(dataclasses.asdict(fs.last_out)) if fs.last_out else None},
         "auth": {str(k): v for k, v in auth.last_stamp.items()} if auth is not None else {},
     }
@@ -169,7 +194,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
 def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     """Put ``state`` (from :func:`snapshot`) into ``node``, freshly built at ``state['t_s']`` or later."""
     _apply(node.mission, state.get("mission", {}))
-    _apply(node.nav, state.get("nav", {}))
+    _restore_nav(node.nav, state.get("nav", {}))
     trs = state.get("tracker", {})
     _restore_tracker(node.tracker, trs)
     ob = node.observer
@@ -185,6 +210,7 @@ def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     node.fusion_events = int(ns.get("fusion_events", 0))
     fss = state.get("failsafe", {})
     _apply(node.failsafe, fss)
+    node.failsafe.active = {str(k): Condition(**c) for k, c in fss.get("active", {}).items()}
     if fss.get("abort"):
         node.failsafe.abort = T.AbortRequest(**fss["abort"])
     if fss.get("last_out"):  # the rate limits go on from the last command
