@@ -230,6 +230,17 @@ class ObjectiveValue:
 
 
 @dataclass(frozen=True, slots=True)
+class ControlMode:
+    """The law's objective: ``estimation`` (J, paper eq. 9 / eqs. 10-11) or ``formation``
+    (the receding-horizon law after its switch, math.md 5.1); ``reason`` says why."""
+
+    t_s: float
+    law: str
+    mode: str
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
 class MissionState:
     t_s: float
     phase: str
@@ -418,6 +429,7 @@ TEAMMATE = Topic("teammate", TeammateCopy)
 COMMAND = Topic("command", Command)
 OBJECTIVE = Topic("objective", ObjectiveValue)
 MISSION = Topic("mission", MissionState)
+CONTROL_MODE = Topic("control_mode", ControlMode)
 GCS_COMMAND = Topic("gcs_command", GcsCommand, "queue", 8)
 AUTOPILOT_STATE = Topic("autopilot_state", AutopilotState)
 AUTOPILOT_EVENT = Topic("autopilot_event", AutopilotEvent, "queue", 64)
@@ -439,9 +451,8 @@ ALL_TOPICS: dict[str, Topic[Any]] = {
     t.name: t
     for t in (
         COMPASS, SPEED, GPS, GPS_TIME, DEPTH, BEARING, NAV, SOURCE_ESTIMATE, SIDE_RESOLVED, FUSION, REJECTED,
-        TEAMMATE, COMMAND, OBJECTIVE, MISSION, MODEM_TX, MODEM_RX, PACKET_RX, HEALTH, RAW, RANGE,
-        FAILSAFE, ABORT, EVENT, CLOCK, VEHICLE_TRUTH, SOURCE_TRUTH, AUTOPILOT_STATE, AUTOPILOT_EVENT, GCS_COMMAND,
-        TEAMMATE, COMMAND, OBJECTIVE, MISSION, MODEM_TX, MODEM_RX, PACKET_RX, HEALTH, RAW, DRIVER_EXCEPTION,
-        RANGE, VEHICLE_TRUTH, SOURCE_TRUTH, AUTOPILOT_STATE, AUTOPILOT_EVENT, GCS_COMMAND,
+        TEAMMATE, COMMAND, OBJECTIVE, MISSION, CONTROL_MODE, MODEM_TX, MODEM_RX, PACKET_RX, HEALTH, RAW,
+        DRIVER_EXCEPTION, RANGE, FAILSAFE, ABORT, EVENT, CLOCK, VEHICLE_TRUTH, SOURCE_TRUTH, AUTOPILOT_STATE,
+        AUTOPILOT_EVENT, GCS_COMMAND,
     )
 }

@@ -17,9 +17,11 @@ from pathlib import Path
 
 from drivers.gcs_mavlink.link import endpoint_uri
 from sim_backend import run_dir
+from sim_backend.family import family_mission, is_family
 from sim_backend.faults import FaultPlan
 from sim_backend.metrics import compute_metrics
 from sim_backend.nav_metrics import navigation_summary
+from sim_backend.overrides import apply_all, parse_pair
 from sim_backend.run_dir import OutputError
 from sim_backend.runner import AUTOPILOT_LEVELS, COMMS_LEVELS, FIDELITIES, NAV_LEVELS, run_scenario
 from sim_backend.scenario import Scenario, load_scenario
@@ -30,7 +32,8 @@ from vehicle.config.schema import ConfigError, load_mapping, to_plain
 
 def _main(argv: list[str]) -> int:
     p = parser("sim", "Run a simulated team mission (lockstep simulated time).")
-    p.add_argument("scenario", help="a scenario file, or a shipped scenario name (cotrack scenario --list)")
+    p.add_argument("scenario", help="a scenario file, a shipped scenario name (cotrack scenario --list), or "
+                                    "family:random (a mission of the random family, drawn from --seed)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--vehicles", type=int, help="team size (extra vehicles start 10 m abeam of the last)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
@@ -40,6 +43,8 @@ def _main(argv: list[str]) -> int:
                         "fast: state packets at topic level (Monte Carlo)")
     p.add_argument("--fidelity", choices=sorted(FIDELITIES), default="bearing",
                    help="bearing: measurement-level array; signal: raw samples through the real driver")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set a scenario value by its dotted key, e.g. vehicle.control.law=rhc (repeatable)")
     p.add_argument("--nav", choices=sorted(NAV_LEVELS), default="topic",
                    help="topic (default): GPS and compass from the world; wire: emulated receivers through "
                         "the real GPS and compass drivers (NMEA)")
@@ -62,7 +67,14 @@ def _main(argv: list[str]) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     a = p.parse_args(argv)
     try:
-        sc = load_scenario(a.scenario)
+        if is_family(a.scenario):
+            try:
+                sc = family_mission(a.scenario, a.seed if a.seed is not None else 1)
+            except ValueError as exc:
+                raise ConfigError(a.scenario, "", "a known mission family", str(exc)) from None
+        else:
+            sc = load_scenario(a.scenario)
+        sc = apply_all(sc, [parse_pair(x) for x in a.set])
         if a.vehicles is not None:
             if not 1 <= a.vehicles <= 31:
                 raise ConfigError("--vehicles", "vehicles", "a team of 1 to 31", a.vehicles)
@@ -102,7 +114,7 @@ def _main(argv: list[str]) -> int:
         return config_error_exit(ConfigError("--telemetry-vehicle", "telemetry", "--telemetry URI as well",
                                              a.telemetry_vehicle))
     a.telemetry_plan = plan
-    out = a.out or Path("runs") / f"{sc.name}-s{sc.seed}"
+    out = a.out or Path("runs") / f"{sc.name.replace(':', '-')}-s{sc.seed}"
     try:
         return _run(sc, out, a, argv)
     except OutputError as exc:
@@ -147,6 +159,10 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
             from sim_backend.plots import draw_run
 
             figures = draw_run(out)
+            if sc.vehicle.control.law == "rhc":  # the paper's Figs. 8-9
+                from sim_backend.formation_plots import draw_formation_run
+
+                figures += draw_formation_run(out)
         except RuntimeError as exc:  # matplotlib missing: the run itself is complete
             print(f"cotrack: figures skipped: {exc}", file=sys.stderr)
         except OSError as exc:
