@@ -9,6 +9,7 @@ readable up to its last complete record). Every error is one line on stderr."""
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import shlex
 import sys
@@ -138,6 +139,9 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
                "duration_s": sc.duration_s, "wall_s": res.wall_s,
                "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, "complete": True, **m}
     run_dir.write_metrics(out, metrics)
+    wall_s, log_path = res.wall_s, res.log_path
+    del res  # the mission's objects go before matplotlib comes (peak memory)
+    gc.collect()
     figures: list[Path] = []
     if not a.no_plots:
         try:
@@ -148,11 +152,11 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
             print(f"cotrack: figures skipped: {exc}", file=sys.stderr)
         except OSError as exc:
             raise OutputError(out, "cannot write the figures", exc.strerror or str(exc), run_dir.EXIT_RUNTIME) from None
-    print(f"{sc.name} seed {sc.seed}: {sc.duration_s:.0f} s simulated in {res.wall_s:.2f} s "
+    print(f"{sc.name} seed {sc.seed}: {sc.duration_s:.0f} s simulated in {wall_s:.2f} s "
           f"({metrics['realtime_factor']:.0f} x real time)")
     for line in run_dir.describe(m):
         print(line)
-    print(f"  wrote {out / run_dir.SCENARIO_NAME}, {res.log_path}, {out / run_dir.METRICS_NAME}"
+    print(f"  wrote {out / run_dir.SCENARIO_NAME}, {log_path}, {out / run_dir.METRICS_NAME}"
           + "".join(f", {f}" for f in figures))
     return 0
 
