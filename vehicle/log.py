@@ -56,9 +56,9 @@ class LogWriter:
     any text or binary file object (a test can give one that fails after N bytes).
 
     Each record is encoded once, by orjson, straight to the bytes written (about ten times the
-    standard library's speed); a line in which orjson wrote more ``null`` than the record has
-    ``None`` (a NaN or an infinity) or that it cannot encode (an integer beyond 64 bits) is encoded
-    again by the standard library, which writes NaN and infinities as strings (module docstring).
+    standard library's speed). orjson writes a NaN or an infinity as ``null``: a line with more
+    ``null`` than the record has ``None`` is encoded again with those values as strings (the module
+    docstring); a value orjson cannot encode (an integer beyond 64 bits) goes to the standard library.
     :meth:`tap` hands the records of chosen topics to a consumer as they are written (the
     simulator's metrics accumulate during the run this way instead of re-reading the log)."""
 
@@ -79,8 +79,8 @@ class LogWriter:
         self._pending: list[bytes] = []
         self._pending_bytes = 0
         self._pending_records = 0
-        self._getters: dict[str, Callable[[Any], tuple[Any, ...]]] = {}
-        self._names: dict[str, tuple[str, ...]] = {}
+        # per topic: the values getter, the field names and the taps
+        self._topics: dict[str, tuple[Callable[[Any], tuple[Any, ...]], tuple[str, ...], list[Tap]]] = {}
         self._taps: dict[str, list[Tap]] = {}
         self.records = 0  # written to the file
         self.bad_values = 0
@@ -101,8 +101,8 @@ class LogWriter:
         for name in topics:
             self._taps.setdefault(name, []).append(consumer)
 
-    def _header(self, topic: Topic[Any]) -> Callable[[Any], tuple[Any, ...]]:
-        names = topic.field_names()
+    def _header(self, topic: Topic[Any]) -> tuple[Callable[[Any], tuple[Any, ...]], tuple[str, ...], list[Tap]]:
+        names = tuple(topic.field_names())
         self._queue(_fast_dumps(["#topic", topic.name, list(names)], option=_FAST), 0)
         getter: Callable[[Any], tuple[Any, ...]]
         if len(names) > 1:
@@ -110,31 +110,37 @@ class LogWriter:
         else:
             name = names[0]
             getter = lambda m: (getattr(m, name),)  # noqa: E731
-        self._getters[topic.name] = getter
-        self._names[topic.name] = tuple(names)
-        return getter
+        entry = self._topics[topic.name] = (getter, names, self._taps.setdefault(topic.name, []))
+        return entry
 
     def write(self, t_s: float, node: str, topic: Topic[Any], msg: Any) -> None:
         if self.error is not None:
             self.dropped += 1
             return
         name = topic.name
-        getter = self._getters.get(name) or self._header(topic)
-        values = getter(msg)
+        entry = self._topics.get(name) or self._header(topic)
+        values = entry[0](msg)
         try:
             line = _fast_dumps([t_s, node, name, *values], option=_FAST)
-        except TypeError:  # beyond orjson (an integer over 64 bits): the standard library decides
-            line = b"null"
-        if b"null" in line and line.count(b"null") != _nones(values):  # a NaN or an infinity (or text "null")
-            line, values = self._strict(t_s, node, name, values)
-        self._queue(line, 1)
-        taps = self._taps.get(name)
+        except TypeError:  # beyond orjson (an integer over 64 bits): the standard library's line
+            line, values = self._stdlib(t_s, node, name, values)
+        else:
+            if b"null" in line and line.count(b"null") != _nones(values) and _nonfinite(values):
+                self.bad_values += 1  # a NaN or an infinity, which orjson writes as null: as a string
+                values = tuple(map(_safe, values))
+                line = _fast_dumps([t_s, node, name, *values], option=_FAST)
+        self._pending.append(line)
+        self._pending_bytes += len(line)
+        self._pending_records += 1
+        if self._pending_bytes >= self._max_buffer:
+            self.flush()
+        taps = entry[2]
         if taps:
             for tap in taps:
-                tap(t_s, node, name, self._names[name], values)
+                tap(t_s, node, name, entry[1], values)
 
-    def _strict(self, t_s: float, node: str, name: str, values: tuple[Any, ...]) -> tuple[bytes, tuple[Any, ...]]:
-        """The standard library's line: a NaN or infinity logged as a string, never lost."""
+    def _stdlib(self, t_s: float, node: str, name: str, values: tuple[Any, ...]) -> tuple[bytes, tuple[Any, ...]]:
+        """The standard library's line (a value orjson does not take), a NaN or infinity as a string."""
         try:
             return (_dumps([t_s, node, name, *values]) + "\n").encode("utf-8"), values
         except ValueError:
@@ -215,6 +221,17 @@ def _nones(values: tuple[Any, ...] | list[Any]) -> int:
         elif isinstance(v, (tuple, list)):
             n += _nones(v)
     return n
+
+
+def _nonfinite(values: tuple[Any, ...] | list[Any]) -> bool:
+    """A float NaN or infinity among the values (in nested tuples and lists too)."""
+    for v in values:
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                return True
+        elif isinstance(v, (tuple, list)) and _nonfinite(v):
+            return True
+    return False
 
 
 def _safe(v: Any) -> Any:

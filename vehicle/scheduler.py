@@ -102,7 +102,14 @@ class PollTask:
     def _arm_from_due(self) -> None:
         """After a run: the first tick from ``k`` on at or after ``due()`` (or an earlier one a wake
         during the run asked for)."""
-        due = (-math.inf if self.due is None else self.due()) - DUE_MARGIN_S
+        due = -math.inf
+        if self.due is not None:
+            try:
+                due = self.due() - DUE_MARGIN_S
+            except Exception:  # a driver's timer arithmetic failed: poll it at every tick, and say so
+                if self._sched.strict:
+                    raise
+                self._sched.errors.append(f"{self.name}: due(): {traceback.format_exc(limit=3)}")
         k = self.k
         if due > NEVER_S or due != due:
             return  # only when woken (a wake during the run has set due_k)

@@ -165,3 +165,17 @@ def test_a_woken_poll_runs_at_its_next_tick_and_an_idle_one_not_at_all() -> None
     assert sched.next_deadline_s() == 11 * 0.05  # the first tick at or after the wake
     run([sched], clock, 3.0)
     assert runs == [0.0, 11 * 0.05]
+
+
+def test_a_poll_whose_due_fails_runs_at_every_tick_and_is_reported() -> None:
+    clock = SimClock(0.0)
+    runs: list[float] = []
+    sched = Scheduler(Bus("x", clock), strict=False)
+
+    def broken() -> float:
+        raise ZeroDivisionError
+
+    sched.poll(0.5, lambda: runs.append(clock.now_s()), "p", due=broken)
+    run([sched], clock, 2.0)
+    assert runs == [0.0, 0.5, 1.0, 1.5, 2.0]
+    assert sched.errors and "ZeroDivisionError" in sched.errors[0]
