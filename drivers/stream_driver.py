@@ -18,6 +18,7 @@ All durations are sim-domain seconds (the mission clock). Nothing raises out of 
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 
 from drivers.base import DriverBase, DriverState
@@ -56,6 +57,10 @@ class StreamDriver(DriverBase):
         self.last_good_s = self._reopen_at_s = self._configure_deadline_s = now
         self._next_health_s = now + timing.health_period_s
         self._backoff_s = timing.backoff_min_s
+        self._got_data = False  # the last poll read something (the next one may find the burst over)
+        self._drained = True  # the last poll read until the stream was empty
+        # a subclass with an on_quiet of its own is polled at the tick after data, to call it
+        self._quiet_matters = type(self).on_quiet is not StreamDriver.on_quiet
 
     # ------------------------------------------------------------------ hooks
     def hello(self) -> bytes:
@@ -99,6 +104,24 @@ class StreamDriver(DriverBase):
             if self.timing.log_raw:
                 self.log_raw("tx", data)
 
+    def next_poll_s(self) -> float:
+        """The timers :meth:`poll` checks (``drivers.base``); input on the stream wakes it besides.
+        After a poll that read bytes the next tick polls too, to see the burst end (:meth:`on_quiet`), if
+        the subclass has an ``on_quiet`` (or the poll left bytes unread)."""
+        t = self.timing
+        if self.stream is None:
+            return min(self._reopen_at_s, self._next_health_s)
+        if (self._got_data and self._quiet_matters) or not self._drained or not self.links_notify:
+            return -math.inf
+        due = self._next_health_s
+        if self.state is DriverState.CONFIGURE:
+            due = min(due, self._configure_deadline_s)
+        elif self.state is DriverState.RUN:
+            due = min(due, self.last_good_s + t.stale_after_s)
+        elif self.state is DriverState.STALE:
+            due = min(due, self.last_good_s + t.stale_after_s + t.recover_after_s)
+        return due
+
     def filenos(self) -> list[int]:
         fd = self.stream.fileno() if self.stream is not None else None
         return [] if fd is None else [fd]
@@ -114,6 +137,7 @@ class StreamDriver(DriverBase):
         now = self.bus.clock.now_s()
         if self.stream is None and now >= self._reopen_at_s:
             self._open(now)
+        self._got_data, self._drained = False, True
         if self.stream is not None:
             try:
                 for k in range(self.timing.reads_per_poll):
@@ -122,10 +146,13 @@ class StreamDriver(DriverBase):
                         if k == 0:
                             self.on_quiet(now)
                         break
+                    self._got_data = True
                     self.count("bytes_rx", len(data))
                     if self.timing.log_raw:
                         self.log_raw("rx", data)
                     self.on_data(data, now)
+                else:  # reads_per_poll reads, every one with data: more may wait
+                    self._drained = False
             except DeviceError as exc:
                 self._recover(now, f"device: {exc}")
         self._supervise(now)
@@ -142,6 +169,7 @@ class StreamDriver(DriverBase):
             self.set_state(DriverState.RECOVER, "cannot open")
             return
         self.count("opened")
+        self.watch(self.stream)
         self.on_open()
         self.last_good_s = now
         greeting = self.hello()

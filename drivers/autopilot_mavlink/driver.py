@@ -68,6 +68,7 @@ class AutopilotDriver(DriverBase):
         self.uri, self.datum = uri, datum
         self.poll_period_s = c.poll_period_s
         self.endpoint = MavlinkEndpoint(hal.devices, uri, MavlinkCodec(c.system_id, c.component_id), self.log_raw)
+        self.endpoint.hold_writes = True  # a poll's frames in one write and one raw record
         self.target = c.target_system
         self.mode_id = p.SUB_MODES.get(c.mode)  # None: leave the mode alone
         self.commands = CommandQueue(c.command_timeout_s, c.command_retries, c.reject_retry_s)
@@ -99,6 +100,7 @@ class AutopilotDriver(DriverBase):
                 for msg in self.endpoint.receive():
                     self._on_message(msg, now)
                 self._advance(now)
+                self.endpoint.flush()  # what the poll sent, in one write
         except DeviceError as exc:
             self._recover(now, f"device: {exc}")
         if now >= self._next_health_s:
@@ -106,6 +108,25 @@ class AutopilotDriver(DriverBase):
 
     def close(self) -> None:
         self.endpoint.close()
+
+    def next_poll_s(self) -> float:
+        """The timers :meth:`poll` checks (``drivers.base``): our heartbeat, the link-loss time,
+        the command queue, the setpoint period, health; the autopilot's frames wake it besides."""
+        c = self.cfg
+        if not self.endpoint.is_open:
+            return -math.inf if self.state is DriverState.CONNECT else min(self._reopen_at_s, self._next_health_s)
+        if not self.links_notify or not self.endpoint.read_all:
+            return -math.inf
+        due = min(self._next_health_s, self._next_gcs_hb_s)
+        if self.link_ok:
+            due = min(due, self.last_heartbeat_s + c.link_loss_heartbeats * c.heartbeat_period_s)
+        if self.state is DriverState.CONFIGURE and self.heartbeat is not None:
+            if not self.commands:
+                return -math.inf
+            due = min(due, self.commands.next_due_s())
+        elif self.state is DriverState.RUN:
+            due = min(due, self._next_setpoint_s)
+        return due
 
     def filenos(self) -> list[int]:
         """The link's descriptor while it is open, for the Linux loop's ``selectors`` wait."""
@@ -127,6 +148,7 @@ class AutopilotDriver(DriverBase):
             self._schedule_reopen(now)
             return self.set_state(DriverState.RECOVER, "cannot open")
         self.count("opened")
+        self.watch(self.endpoint.device)
         self.last_heartbeat_s, self._next_gcs_hb_s = now, now
         self.heartbeat = None
         self._start_configure()

@@ -55,6 +55,9 @@ class MavlinkEndpoint:
         self.datagram: Datagram | None = None
         self.peer: tuple[str, int] | None = None
         self._fixed_peer = False
+        self.read_all = True  # the last receive left nothing behind (a full read may have)
+        self.hold_writes = False  # on a byte stream: frames wait for flush(), written (and logged) together
+        self._held: list[bytes] = []
 
     @property
     def is_open(self) -> bool:
@@ -72,6 +75,7 @@ class MavlinkEndpoint:
         self.codec.reset()
 
     def close(self) -> None:
+        self._held.clear()
         for dev in (self.stream, self.datagram):
             if dev is not None:
                 with contextlib.suppress(DeviceError, OSError):
@@ -82,6 +86,11 @@ class MavlinkEndpoint:
         dev = self.stream or self.datagram
         return dev.fileno() if dev is not None else None
 
+    @property
+    def device(self) -> ByteStream | Datagram | None:
+        """The stream or datagram endpoint open now."""
+        return self.stream or self.datagram
+
     def _raw(self, direction: str, data: bytes) -> None:
         if self.on_raw is not None and data:
             self.on_raw(direction, data)
@@ -90,10 +99,12 @@ class MavlinkEndpoint:
         """The good messages that arrived since the last call; rejected frames are counted by the
         codec and handed to ``on_raw``."""
         chunks: list[bytes] = []
+        self.read_all = True
         if self.stream is not None:
             data = self.stream.read(READ_BYTES)
             if data:
                 chunks.append(data)
+                self.read_all = len(data) < READ_BYTES
         elif self.datagram is not None:
             for _ in range(MAX_DATAGRAMS_PER_RECEIVE):
                 got = self.datagram.recv()
@@ -102,6 +113,8 @@ class MavlinkEndpoint:
                 chunks.append(got[0])
                 if not self._fixed_peer:
                     self.peer = got[1]
+            else:
+                self.read_all = False
         out: list[Message] = []
         for data in chunks:
             self._raw("rx", data)
@@ -112,11 +125,25 @@ class MavlinkEndpoint:
                     out.append(item)
         return out
 
+    def flush(self) -> None:
+        """Write the frames held since the last flush (``hold_writes``) in one write and one ``tx``
+        raw record: a poll's heartbeat and setpoint together, as one chunk a serial port sends."""
+        if not self._held:
+            return
+        data = b"".join(self._held)
+        self._held.clear()
+        if self.stream is not None:
+            self.stream.write(data)
+            self._raw("tx", data)
+
     def send(self, msg: Message, signing_timestamp_10us: int | None = None) -> bool:
         """Encode and write ``msg``; ``False`` (counted ``tx_no_peer``) when a listening UDP endpoint
         has not heard anyone yet."""
         frame = self.codec.encode(msg, signing_timestamp_10us)
         if self.stream is not None:
+            if self.hold_writes:
+                self._held.append(frame)
+                return True
             self.stream.write(frame)
         elif self.datagram is not None and self.peer is not None:
             self.datagram.send(frame, self.peer)

@@ -9,6 +9,7 @@ readable up to its last complete record). Every error is one line on stderr."""
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import shlex
 import sys
@@ -17,16 +18,16 @@ from pathlib import Path
 
 from drivers.gcs_mavlink.link import endpoint_uri
 from sim_backend import run_dir
+from sim_backend.commands import SIM
 from sim_backend.family import family_mission, is_family
 from sim_backend.faults import FaultPlan
-from sim_backend.metrics import compute_metrics
 from sim_backend.nav_metrics import navigation_summary
 from sim_backend.overrides import apply_all, parse_pair
 from sim_backend.run_dir import OutputError
 from sim_backend.runner import AUTOPILOT_LEVELS, COMMS_LEVELS, FIDELITIES, NAV_LEVELS, run_scenario
 from sim_backend.scenario import Scenario, load_scenario
 from sim_backend.telemetry import SelectionError, TelemetryPlan
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError, load_mapping, to_plain
 
 
@@ -145,7 +146,7 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
         raise OutputError(res.log_path, f"the log failed {when} and the run stopped",
                           f"{res.log_error}; the log holds {kept} up to then, readable "
                           f"('cotrack metrics {out}' scores it once there is room)", run_dir.EXIT_RUNTIME)
-    m = compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
+    m = res.metrics()  # kept as the log was written: the numbers 'cotrack metrics' reads from it
     nav = navigation_summary(res.log_path, (sc.current_north_mps, sc.current_east_mps))
     metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity, "nav": a.nav,
                "autopilot": a.autopilot,
@@ -153,6 +154,9 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
                "realtime_factor": sc.duration_s / res.wall_s if res.wall_s > 0 else None, "complete": True, **m,
                "navigation": nav}
     run_dir.write_metrics(out, metrics)
+    wall_s, log_path = res.wall_s, res.log_path
+    del res  # the mission's objects go before matplotlib comes (peak memory)
+    gc.collect()
     figures: list[Path] = []
     if not a.no_plots:
         try:
@@ -167,15 +171,15 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
             print(f"cotrack: figures skipped: {exc}", file=sys.stderr)
         except OSError as exc:
             raise OutputError(out, "cannot write the figures", exc.strerror or str(exc), run_dir.EXIT_RUNTIME) from None
-    print(f"{sc.name} seed {sc.seed}: {sc.duration_s:.0f} s simulated in {res.wall_s:.2f} s "
+    print(f"{sc.name} seed {sc.seed}: {sc.duration_s:.0f} s simulated in {wall_s:.2f} s "
           f"({metrics['realtime_factor']:.0f} x real time)")
     for line in run_dir.describe(m):
         print(line)
     print("  navigation error " + ", ".join(f"v{k} rms {d['rms_m']:.1f} m, final {d['final_m']:.1f} m"
                                              for k, d in nav.items()))
-    print(f"  wrote {out / run_dir.SCENARIO_NAME}, {res.log_path}, {out / run_dir.METRICS_NAME}"
+    print(f"  wrote {out / run_dir.SCENARIO_NAME}, {log_path}, {out / run_dir.METRICS_NAME}"
           + "".join(f", {f}" for f in figures))
     return 0
 
 
-COMMAND = Command("sim", "run a simulated team mission and write its log, metrics and figures", _main)
+COMMAND = SIM  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs
