@@ -63,6 +63,27 @@ def _ready(tr: MirrorTracker, ll_a: float, ll_b: float) -> tuple[Hypothesis, Hyp
     return tr.hypotheses[0], tr.hypotheses[1]
 
 
+def test_two_images_pulled_onto_one_place_resolve_as_converged() -> None:
+    """Circling the source turns the array through every heading: both mirror hypotheses end
+    at the source, their likelihoods level (measured: claytor-lake with wire-level navigation,
+    v2 unresolved for the whole mission and every teammate estimate dropped)."""
+    tr = _tracker()
+    a, b = _ready(tr, 10.0, 11.0)
+    b.x = [1.0, 101.0]  # 1.4 m apart, std 2.8 m each: within one sigma
+    assert tr.try_resolve_by_turns()
+    assert (tr.resolved_side, tr.resolved_how) == (-1, "converged")  # the likelier one reported
+    far = _tracker()
+    a, b = _ready(far, 10.0, 11.0)
+    b.x = [0.0, 106.0]  # 6 m apart: two places, still ambiguous on a level likelihood
+    assert not far.try_resolve_by_turns() and far.resolved_side == 0
+    wide = _tracker()
+    a, b = _ready(wide, 10.0, 11.0)
+    big = (CFG.converged_max_std_m**2 / 2.0) + 1.0  # std above converged_max_std_m
+    a.P = b.P = [[big, 0.0], [0.0, big]]
+    b.x = [1.0, 101.0]
+    assert not wide.try_resolve_by_turns() and wide.resolved_side == 0
+
+
 def test_the_cap_bounds_the_lead_and_a_reversal_needs_cap_plus_resolve_llr() -> None:
     tr = _tracker()
     a, b = _ready(tr, 1000.0, 0.0)

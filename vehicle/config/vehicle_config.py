@@ -99,6 +99,9 @@ class TrackerConfig:
     resolve_llr: float = param(12.0, lo=0.5, hi=1000.0,
                                help="log-likelihood ratio that resolves the port/starboard ambiguity")
     llr_cap: float = param(40.0, lo=1.0, hi=1e6, help="bound on the mirror log-likelihood ratio (allows reversal)")
+    converged_max_std_m: float = param(10.0, unit="m", lo=0.0, hi=1000.0,
+                                       help="the two mirror hypotheses within one sigma of each other, each with a "
+                                            "position std below this, resolve the side as 'converged' (0: never)")
     min_updates_to_resolve: int = param(10, lo=1, hi=1000, help="bearings before the ambiguity may be resolved")
     resolve_min_turn_rad: float = param(30.0 * DEG, unit="rad", lo=0.0, hi=math.pi,
                                         help="heading change since the first bearing needed to resolve it by turns")

@@ -326,10 +326,27 @@ class MirrorTracker:
             assert other is not None
             self._keep(other, "own_turns_reversal")
             return True
+        if self._converged(a, b):
+            # the turns have pulled both images onto one place: there is no ambiguity left
+            self._keep(max(self.hypotheses, key=lambda h: h.log_likelihood), "converged")
+            return True
         if abs(a.log_likelihood - b.log_likelihood) < self.cfg.resolve_llr:
             return False
         self._keep(max(self.hypotheses, key=lambda h: h.log_likelihood), "own_turns")
         return True
+
+    def _converged(self, a: Hypothesis, b: Hypothesis) -> bool:
+        """Both hypotheses within ``converged_max_std_m`` (position std) and within one sigma of
+        each other (Mahalanobis distance under the sum of their covariances)."""
+        lim = self.cfg.converged_max_std_m
+        if lim <= 0.0 or not all(h.P[0][0] + h.P[1][1] <= lim * lim for h in (a, b)):
+            return False
+        dn, de = a.x[0] - b.x[0], a.x[1] - b.x[1]
+        s_nn, s_ne, s_ee = a.P[0][0] + b.P[0][0], a.P[0][1] + b.P[0][1], a.P[1][1] + b.P[1][1]
+        det = s_nn * s_ee - s_ne * s_ne
+        if not det > 0.0:
+            return False
+        return (s_ee * dn * dn - 2.0 * s_ne * dn * de + s_nn * de * de) / det <= 1.0
 
     def _keep(self, hyp: Hypothesis, how: str) -> None:
         """Report ``hyp``'s side from now on (the mirror stays as a shadow hypothesis)."""
