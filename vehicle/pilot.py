@@ -232,8 +232,8 @@ class Pilot:
 
     def _untracked_command(self, j: int, now: float, teammate_track: bool) -> CommandPair:
         """A teammate not flying the law (transit or search): its own mission, replayed here on
-        its copy (every vehicle computes the whole team's search legs from the config), or
-        dead reckoning at its reported speed and turn rate while it transits."""
+        its copy (every vehicle computes the whole team's transit heading and search legs from
+        the config); otherwise (join) its reported speed and turn rate."""
         copy = self.observer.copies[j]
         n, e, psi, v, w = copy.state
         shadow = self.shadows.get(j)
@@ -242,11 +242,15 @@ class Pilot:
             shadow.update(now, True, False, n, e)
             shadow.transit_start_s = self.mission.transit_start_s  # launched with the team
         shadow.update(now, True, False, n, e, teammate_track)
+        mc, lim = self.cfg.mission, self.cfg.control.yaw_rate_max_rad_s
+        if shadow.phase == "transit":  # the team's transit heading, as the teammate steers it (not its last
+            # reported yaw rate held for a packet interval: a copy turning for a minute crossed its neighbours)
+            err = wrap_pi(mc.transit_heading_rad - psi)
+            return (mc.transit_speed_mps, max(-lim, min(lim, TRANSIT_HEADING_GAIN * err)))
         if shadow.phase != "search":
             return (v, w)
         t_n, t_e = shadow.search.target(n, e)
-        lim = self.cfg.control.yaw_rate_max_rad_s
-        return (self.cfg.mission.search_speed_mps, steer_to(n, e, psi, t_n, t_e, TRANSIT_HEADING_GAIN, lim))
+        return (mc.search_speed_mps, steer_to(n, e, psi, t_n, t_e, TRANSIT_HEADING_GAIN, lim))
 
     def _advance_copies(self, now: float, cmds: dict[int, CommandPair], cur: tuple[float, float]) -> None:
         T_s = self.cfg.control.period_s

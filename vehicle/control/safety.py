@@ -43,6 +43,8 @@ from vehicle.config.control_config import ControlConfig
 from vehicle.control.interface import CommandPair, Member, SourceBelief
 
 CLOSING_TOLERANCE_M = 1.0  # "not closing" on a teammate already inside the grown clearance, to within this
+TURN_FRACTIONS = (0.08, 0.2, 0.5, 1.0)  # candidate yaw rates of the filter, as fractions of the limit
+ABEAM_MIN_RAD = math.radians(30.0)  # a teammate more than this off the bow or stern is abeam
 NEAR_MIN_M = 10.0  # the nearest the source is assumed on the line of sight, when the range is that uncertain
 
 
@@ -149,6 +151,22 @@ def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, 
     return stand, clear
 
 
+def _preferred_turn(m: Member, mates: list[Member]) -> float:
+    """+1 (starboard) or -1 (port): the side a tie between two equally near candidates goes to,
+    in a clearance conflict. Away from the nearest teammate when it is abeam (two abreast
+    vehicles that both turned to starboard stayed side by side), to starboard when it is ahead
+    or astern (both vehicles of a head-on encounter then turn the same way, COLREGs rule 14)."""
+    if not mates:
+        return 1.0
+    n, e, psi = m.state[0], m.state[1], m.state[2]
+    o = min(mates, key=lambda x: math.hypot(x.state[0] - n, x.state[1] - e))
+    rel = math.atan2(o.state[1] - e, o.state[0] - n) - psi
+    rel = math.atan2(math.sin(rel), math.cos(rel))
+    if abs(rel) < ABEAM_MIN_RAD or abs(rel) > math.pi - ABEAM_MIN_RAD:
+        return 1.0
+    return -1.0 if rel > 0.0 else 1.0
+
+
 def sample_times(cfg: ControlConfig) -> list[float]:
     """The times (s from now) at which the filter checks the margins."""
     k = max(1, int(cfg.safety_horizon_s / cfg.safety_step_s))
@@ -207,13 +225,9 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         v0, w0 = nominal[i]
         # teammates already nearer than the grown clearance (e.g. a team launched abreast): the
         # requirement is not to close on them, not to break away at once
-        close = {}
-        for j in mt:
-            o = team[j]
-            D0 = required_clearance_m(cfg, m.clearance_std_m(), o.clearance_std_m())
-            d0 = math.hypot(m.state[0] - o.state[0], m.state[1] - o.state[1])
-            if d0 < D0:
-                close[j] = d0
+        # (and the same over the horizon: a copy's std growing over 24 s does not by itself make
+        # a teammate on a parallel course a conflict, only closing on it does)
+        close = {j: math.hypot(m.state[0] - team[j].state[0], m.state[1] - team[j].state[1]) for j in mt}
         stand, clear = _margins(cfg, ctx, i, nominal_paths[i], team, pl, mt, None, None, close)
         if stand >= 0.0 and clear >= 0.0:
             continue
@@ -233,7 +247,10 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                 k_ = r_near / r
                 near.append((n + k_ * (centres[c][0][0] - n), e + k_ * (centres[c][0][1] - e), r_near))
         speeds = [vmin] if inside_now else [vmin, min(vmax, max(vmin, v0)), vmax]
-        rates = [w0, -wmax, -0.5 * wmax, 0.0, 0.5 * wmax, wmax]
+        # fine rates too: a slow predicted drift onto a teammate is met by a gentle correction, not a
+        # hard turn that carries the vehicle into another (a copy it may not even have yet)
+        rates = [w0, 0.0, *(f * wmax for f in TURN_FRACTIONS), *(-f * wmax for f in TURN_FRACTIONS)]
+        prefer = _preferred_turn(m, [team[j] for j in mt]) if clear < 0.0 else 1.0
         best_ok: tuple[float, CommandPair] | None = None
         best_any: tuple[float, CommandPair] = (-math.inf, (v0, w0))
         for v in speeds:
@@ -243,7 +260,8 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                 worst = min(s_m, c_m)
                 if worst >= 0.0:
                     # nearest the nominal; a starboard turn wins a tie
-                    dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) - 1e-3 * (w > w0)
+                    dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
+                        - 1e-3 * (prefer * (w - w0) > 0.0)
                     if best_ok is None or dist < best_ok[0]:
                         best_ok = (dist, (v, w))
                 score = worst + 1e-3 * (w > 0.0)
