@@ -9,6 +9,11 @@
   mission start).
 * **transit**: a straight line on the transit heading (the operator's plan), until
   ``transit_max_s`` or until the line runs away from the search datum (the region's centre).
+  Whatever happens, transit lasts until a packet has come from every teammate (or
+  ``team_wait_s``): the team launched abreast keeps its spacing on parallel lines, and a
+  vehicle turns for its first bearing only once it has a copy of every neighbour to keep
+  clear of (family seeds 5 and 29: neighbours that had not heard from each other yet turned
+  into each other, 4.7 m and 0.6 m).
 * **search**: nobody in the team has a detection: expanding squares shared out between the
   vehicles (``vehicle.control.search``).
 * **join** (recruitment): no detection of its own, but a teammate's resolved track arrived
@@ -123,9 +128,10 @@ class Mission:
         return True
 
     def update(self, t_s: float, nav_ok: bool, tracker_started: bool, north_m: float, east_m: float,
-               teammate_track: bool = False) -> bool:
+               teammate_track: bool = False, team_heard: bool = True) -> bool:
         """Advance the phase; returns True when it changed. ``teammate_track``: a resolved
-        teammate estimate arrived this period."""
+        teammate estimate arrived this period; ``team_heard``: a packet has come from every
+        teammate (transit holds until then, or ``team_wait_s`` after its start)."""
         c = self.cfg
         old = self.phase
         if teammate_track:
@@ -140,6 +146,9 @@ class Mission:
             if nav_ok and (self.start_commanded or not c.wait_for_start):
                 self.phase, self.reason = "transit", "mission_start" if c.wait_for_start else "navigation_ready"
                 self.transit_start_s = t_s
+        elif self.phase == "transit" and not (team_heard or self.transit_start_s is None
+                                              or t_s - self.transit_start_s >= c.team_wait_s):
+            pass  # the team on its parallel transit lines until every teammate is known (see the module)
         elif tracker_started:
             if self.phase != "track":
                 self.phase, self.reason = "track", "first_usable_bearing"

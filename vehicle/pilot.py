@@ -81,6 +81,7 @@ class Pilot:
         self.counters: dict[str, int] = {}
         self._jump_m = 0.0
         self._jump_t_s = -math.inf
+        self._team_heard = False
 
     def _count(self, key: str, n: int = 1) -> None:
         if n:
@@ -145,7 +146,8 @@ class Pilot:
             self.join_estimate_t_s = now
         n = nav.north_m if nav else 0.0
         e = nav.east_m if nav else 0.0
-        if self.mission.update(now, nav is not None, self.tracker.started, n, e, bool(resolved)):
+        heard = self._team_heard = all(j in self.observer.copies for j in cfg.team if j != cfg.id)
+        if self.mission.update(now, nav is not None, self.tracker.started, n, e, bool(resolved), heard):
             self.bus.publish(T.MISSION, T.MissionState(now, self.mission.phase, self.mission.reason))
             if self.mission.phase == "track":
                 for j in self.observer.copies:
@@ -241,7 +243,8 @@ class Pilot:
             shadow = self.shadows[j] = Mission(self.cfg.mission, list(self.cfg.team), j)
             shadow.update(now, True, False, n, e)
             shadow.transit_start_s = self.mission.transit_start_s  # launched with the team
-        shadow.update(now, True, False, n, e, teammate_track)
+        # the teammate's own wait for the team (mission.team_wait_s) taken as this vehicle's
+        shadow.update(now, True, False, n, e, teammate_track, self._team_heard)
         mc, lim = self.cfg.mission, self.cfg.control.yaw_rate_max_rad_s
         if shadow.phase == "transit":  # the team's transit heading, as the teammate steers it (not its last
             # reported yaw rate held for a packet interval: a copy turning for a minute crossed its neighbours)

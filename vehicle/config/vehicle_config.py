@@ -201,6 +201,10 @@ class MissionConfig:
     join_stale_s: float = param(240.0, unit="s", lo=1.0, hi=86400.0,
                                 help="a vehicle joining a teammate's track searches again when no resolved "
                                      "teammate estimate has arrived for this long")
+    team_wait_s: float = param(120.0, unit="s", lo=0.0, hi=86400.0,
+                               help="transit (the team's parallel lines) ends for nothing else until a packet has "
+                                    "come from every teammate, or this long after the start: a vehicle that "
+                                    "turns for its first bearing cannot keep clear of a teammate it has no copy of")
     wait_for_start: bool = param(False, help="stay in wait (stopped at the surface) until a ground station sends "
                                              "MAV_CMD_MISSION_START (the gcs_command topic; devices.telemetry)")
 

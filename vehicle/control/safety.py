@@ -44,7 +44,8 @@ from vehicle.control.interface import CommandPair, Member, SourceBelief
 
 CLOSING_TOLERANCE_M = 1.0  # "not closing" on a teammate already inside the grown clearance, to within this
 TURN_FRACTIONS = (0.08, 0.2, 0.5, 1.0)  # candidate yaw rates of the filter, as fractions of the limit
-ABEAM_MIN_RAD = math.radians(30.0)  # a teammate more than this off the bow or stern is abeam
+ABEAM_MIN_RAD = math.radians(30.0)
+OPEN_SIDE_TOLERANCE_M = 5.0  # opening with no candidate keeping every margin: the team's side, if within this  # a teammate more than this off the bow or stern is abeam
 NEAR_MIN_M = 10.0  # the nearest the source is assumed on the line of sight, when the range is that uncertain
 
 
@@ -251,6 +252,11 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # hard turn that carries the vehicle into another (a copy it may not even have yet)
         rates = [w0, 0.0, *(f * wmax for f in TURN_FRACTIONS), *(-f * wmax for f in TURN_FRACTIONS)]
         prefer = _preferred_turn(m, [team[j] for j in mt]) if clear < 0.0 else 1.0
+        # opening from inside the standoff, every vehicle turns the team's way where it can (the
+        # way that leaves the source on the side the team circles it): a team launched abreast
+        # and close then turns together and keeps its spacing; left to each vehicle's nominal,
+        # neighbours turned into each other (family seed 29: 0.6 m)
+        open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now else 0.0
         best_ok: tuple[float, CommandPair] | None = None
         best_any: tuple[float, CommandPair] = (-math.inf, (v0, w0))
         for v in speeds:
@@ -261,10 +267,10 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                 if worst >= 0.0:
                     # nearest the nominal; a starboard turn wins a tie
                     dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
-                        - 1e-3 * (prefer * (w - w0) > 0.0)
+                        - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0)
                     if best_ok is None or dist < best_ok[0]:
                         best_ok = (dist, (v, w))
-                score = worst + 1e-3 * (w > 0.0)
+                score = worst + 1e-3 * (w > 0.0) + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
                 if score > best_any[0]:
                     best_any = (score, (v, w))
         pick = best_ok[1] if best_ok is not None else best_any[1]
