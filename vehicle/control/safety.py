@@ -44,8 +44,8 @@ from vehicle.control.interface import CommandPair, Member, SourceBelief
 
 CLOSING_TOLERANCE_M = 1.0  # "not closing" on a teammate already inside the grown clearance, to within this
 TURN_FRACTIONS = (0.08, 0.2, 0.5, 1.0)  # candidate yaw rates of the filter, as fractions of the limit
-ABEAM_MIN_RAD = math.radians(30.0)
-OPEN_SIDE_TOLERANCE_M = 5.0  # opening with no candidate keeping every margin: the team's side, if within this  # a teammate more than this off the bow or stern is abeam
+ABEAM_MIN_RAD = math.radians(30.0)  # a teammate more than this off the bow or stern is abeam
+OPEN_SIDE_TOLERANCE_M = 5.0  # opening with no candidate keeping every margin: the team's side, if within this
 NEAR_MIN_M = 10.0  # the nearest the source is assumed on the line of sight, when the range is that uncertain
 
 
@@ -113,8 +113,9 @@ class _Context:
 def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, float]], team: list[Member],
              places: list[int], mates: list[int], opening: dict[int, float] | None = None,
              near: list[tuple[float, float, float]] | None = None,
-             t_now_inside: dict[int, float] | None = None) -> tuple[float, float]:
-    """(worst standoff margin, worst clearance margin) over the horizon for member i on ``path``,
+             t_now_inside: dict[int, float] | None = None) -> tuple[float, float, float]:
+    """(worst standoff margin, worst clearance margin, worst bare clearance margin: the
+    clearance with the navigation stds alone, not the copy's) over the horizon for member i on ``path``,
     against the places and teammates that can come near within the horizon. For a place in
     ``opening`` (range now, m) the vehicle is inside: the range must not close while it
     turns a quarter, and then open at ``standoff_open_mps`` until it reaches the hard radius."""
@@ -134,22 +135,28 @@ def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, 
             d = math.hypot(pn - cn, pe - ce) - (d0 + rate * max(0.0, t - t_turn))
             if d < stand:
                 stand = d
-    clear = math.inf
+    clear = bare = math.inf
     mi = team[i]
+    nav2 = mi.pos_std_m * mi.pos_std_m
     for j in mates:
         mj = team[j]
         d0 = None
         if t_now_inside is not None:
             d0 = t_now_inside.get(j)
+        D_bare = cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(nav2 + mj.pos_std_m * mj.pos_std_m)
         for t, (pn, pe), (on, oe) in zip(ctx.times, path, ctx.paths[j]):
             si, sj = mi.clearance_std_m(t), mj.clearance_std_m(t)
             D = cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(si * si + sj * sj)
+            Db = D_bare
             if d0 is not None:  # already nearer than the grown clearance: do not close further
                 D = min(D, d0 - CLOSING_TOLERANCE_M)
-            d = math.hypot(pn - on, pe - oe) - D
-            if d < clear:
-                clear = d
-    return stand, clear
+                Db = min(Db, d0 - CLOSING_TOLERANCE_M)
+            d = math.hypot(pn - on, pe - oe)
+            if d - D < clear:
+                clear = d - D
+            if d - Db < bare:
+                bare = d - Db
+    return stand, clear, bare
 
 
 def _preferred_turn(m: Member, mates: list[Member]) -> float:
@@ -229,7 +236,7 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # (and the same over the horizon: a copy's std growing over 24 s does not by itself make
         # a teammate on a parallel course a conflict, only closing on it does)
         close = {j: math.hypot(m.state[0] - team[j].state[0], m.state[1] - team[j].state[1]) for j in mt}
-        stand, clear = _margins(cfg, ctx, i, nominal_paths[i], team, pl, mt, None, None, close)
+        stand, clear, _bare = _margins(cfg, ctx, i, nominal_paths[i], team, pl, mt, None, None, close)
         if stand >= 0.0 and clear >= 0.0:
             continue
         n, e, psi = m.state[0], m.state[1], m.state[2]
@@ -258,22 +265,26 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # neighbours turned into each other (family seed 29: 0.6 m)
         open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now else 0.0
         best_ok: tuple[float, CommandPair] | None = None
+        best_bare: tuple[float, CommandPair] | None = None
         best_any: tuple[float, CommandPair] = (-math.inf, (v0, w0))
         for v in speeds:
             for w in rates:
                 path = arc(n, e, psi, v, w, times, cn, ce)
-                s_m, c_m = _margins(cfg, ctx, i, path, team, pl, mt, opening, near, close)
-                worst = min(s_m, c_m)
-                if worst >= 0.0:
-                    # nearest the nominal; a starboard turn wins a tie
-                    dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
-                        - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0)
-                    if best_ok is None or dist < best_ok[0]:
-                        best_ok = (dist, (v, w))
-                score = worst + 1e-3 * (w > 0.0) + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
+                s_m, c_m, b_m = _margins(cfg, ctx, i, path, team, pl, mt, opening, near, close)
+                # nearest the nominal; a starboard turn wins a tie
+                dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
+                    - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0)
+                if min(s_m, c_m) >= 0.0 and (best_ok is None or dist < best_ok[0]):
+                    best_ok = (dist, (v, w))
+                if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
+                    best_bare = (dist, (v, w))
+                score = min(s_m, b_m) + 1e-3 * (w > 0.0) + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
                 if score > best_any[0]:
                     best_any = (score, (v, w))
-        pick = best_ok[1] if best_ok is not None else best_any[1]
+        # every margin; else the standoff and the bare clearance (a stale copy's grown std is no
+        # reason to give up the standoff: family seed 45 drove 45 m from the source holding 80 m
+        # from a teammate last heard 100 s before); else the largest worst of those
+        pick = best_ok[1] if best_ok is not None else best_bare[1] if best_bare is not None else best_any[1]
         if pick != (v0, w0):
             changed += 1
         out[i] = pick
