@@ -141,3 +141,57 @@ def test_a_team_launched_abreast_inside_the_grown_clearance_holds_its_course() -
     closing = Member(2, (0.0, 15.0, -0.4, 1.2, 0.0), 3.0, 3.0, 0.15)
     cmds, changed = filter_commands(CFG, None, [me, closing], [(1.2, 0.0), (1.2, 0.0)], [0])
     assert changed == 1 and cmds[0][1] < 0.0
+
+
+def test_a_parallel_neighbour_with_a_growing_copy_std_is_no_conflict() -> None:
+    """30 m abeam on a parallel course, the copy 40 s old: its std grown over the 24 s horizon
+    asks for more than 30 m, but a teammate that does not close is not turned from (every
+    such swerve had carried a vehicle toward another, family seed 5)."""
+    me = Member(1, (0.0, 0.0, 0.0, 1.2, 0.0), 2.0)
+    mate = Member(2, (0.0, 30.0, 0.0, 1.2, 0.0), 2.0, 3.0 + 0.15 * 40.0, 0.15)
+    assert required_clearance_m(CFG, me.clearance_std_m(24.0), mate.clearance_std_m(24.0)) > 30.0
+    assert required_clearance_m(CFG, me.clearance_std_m(), mate.clearance_std_m()) < 30.0
+    cmds, changed = filter_commands(CFG, None, [me, mate], [(1.2, 0.0), (1.2, 0.0)], [0])
+    assert changed == 0 and cmds[0] == (1.2, 0.0)
+
+
+def test_a_slow_drift_onto_a_neighbour_gets_a_gentle_correction_away_from_it() -> None:
+    """A teammate 20 m to port converging by 2 deg: the filter turns away from it (to
+    starboard) at a fraction of the turn-rate limit, not hard over."""
+    me = Member(1, (0.0, 0.0, 0.0, 1.2, 0.0), 1.0)
+    mate = Member(2, (0.0, -20.0, math.radians(2.0), 1.2, 0.0), 1.0, 3.0, 0.15)
+    cmds, changed = filter_commands(CFG, None, [me, mate], [(1.2, 0.0), (1.2, 0.0)], [0])
+    assert changed == 1
+    assert 0.0 < cmds[0][1] <= 0.25 * CFG.yaw_rate_max_rad_s
+
+
+def test_the_standoff_is_not_traded_for_a_stale_copys_grown_clearance() -> None:
+    """Heading at the source 70 m out (hard radius 56 m), a teammate 60 m to starboard whose
+    copy is 100 s old (std 43 m: a grown clearance of ~96 m that nothing can keep): the
+    filter keeps the standoff and the bare clearance (10 m plus the navigation stds) rather
+    than hold the range to the copy and run in on the source (family seed 45: 44.9 m)."""
+    belief = SourceBelief(0.0, 0.0, (4.0, 0.0, 4.0))
+    me = Member(1, (-70.0, 0.0, 0.0, 1.2, 0.0), 2.0)
+    mate = Member(2, (-70.0, 60.0, math.pi, 1.2, 0.0), 2.0, 3.0 + 0.4 * 100.0, 0.4)
+    times = sample_times(CFG)
+    cmds, changed = filter_commands(CFG, belief, [me, mate], [(1.2, 0.0), (1.2, 0.0)], [0])
+    assert changed == 1
+    path = arc(-70.0, 0.0, 0.0, cmds[0][0], cmds[0][1], times)
+    mate_path = arc(-70.0, 60.0, math.pi, 1.2, 0.0, times)
+    assert min(math.hypot(n, e) for n, e in path) >= hard_radius_m(CFG, belief, me) - 1e-6
+    bare = required_clearance_m(CFG, 2.0, 2.0)
+    assert min(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(path, mate_path)) >= bare
+
+
+def test_opening_from_inside_the_standoff_every_vehicle_turns_the_teams_way() -> None:
+    """Four vehicles abreast heading at the source 110 m out with a 60 m range std (inside
+    the grown standoff, no copies of each other yet): each turns the way that leaves the source
+    on the team's side (port for clockwise), so they turn together and keep their spacing."""
+    belief = SourceBelief(0.0, 0.0, (3600.0, 0.0, 3600.0))
+    turns = []
+    for east in (-25.0, -8.0, 8.0, 25.0):
+        me = Member(1, (-110.0, east, 0.0, 1.2, 0.0), 1.0)
+        cmds, changed = filter_commands(CFG, belief, [me], [(1.2, 0.0)], [0])
+        assert changed == 1 and cmds[0][0] == CFG.speed_min_mps
+        turns.append(cmds[0][1])
+    assert all(w < 0.0 for w in turns), turns

@@ -96,3 +96,18 @@ def test_transit_max_and_a_stale_join() -> None:
     m.update(171.0, True, False, 61.0, 0.0)
     assert (m.phase, m.reason) == ("search", "teammate_track_stale")
     assert m.update(175.0, True, False, 5000.0, 0.0) and (m.phase, m.reason) == ("done", "left_operating_region")
+
+
+def test_transit_holds_until_every_teammate_has_been_heard() -> None:
+    """A first bearing (or the end of the transit) does not end transit while a teammate has
+    not been heard from, unless team_wait_s has passed."""
+    m = _mission(transit_max_s=60.0, team_wait_s=100.0)
+    m.update(0.0, True, False, 0.0, 0.0, team_heard=False)
+    assert not m.update(10.0, True, True, 12.0, 0.0, team_heard=False) and m.phase == "transit"
+    assert not m.update(70.0, True, False, 84.0, 0.0, team_heard=False) and m.phase == "transit"
+    assert m.update(71.0, True, True, 85.0, 0.0, team_heard=True) and m.phase == "track"
+    late = _mission(team_wait_s=100.0)
+    late.update(0.0, True, False, 0.0, 0.0, team_heard=False)
+    late.update(99.0, True, True, 0.0, 0.0, team_heard=False)
+    assert late.phase == "transit"
+    assert late.update(101.0, True, True, 0.0, 0.0, team_heard=False) and late.phase == "track"
