@@ -46,12 +46,12 @@ def _main(argv: list[str]) -> int:
                    help="bearing: measurement-level array; signal: raw samples through the real driver")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="set a scenario value by its dotted key, e.g. vehicle.control.law=rhc (repeatable)")
-    p.add_argument("--nav", choices=sorted(NAV_LEVELS), default="topic",
-                   help="topic (default): GPS and compass from the world; wire: emulated receivers through "
-                        "the real GPS and compass drivers (NMEA)")
-    p.add_argument("--autopilot", choices=sorted(AUTOPILOT_LEVELS), default="topic",
-                   help="topic (default): the command drives the vehicle model directly; mavlink: a twin "
-                        "ArduSub autopilot per vehicle behind the real MAVLink driver")
+    p.add_argument("--nav", choices=sorted(NAV_LEVELS), default="wire",
+                   help="wire (default): emulated receivers through the real GPS and compass drivers (NMEA); "
+                        "topic: GPS and compass from the world (half the CPU: Monte Carlo)")
+    p.add_argument("--autopilot", choices=sorted(AUTOPILOT_LEVELS), default="mavlink",
+                   help="mavlink (default): a twin ArduSub autopilot per vehicle behind the real MAVLink driver; "
+                        "topic: the command drives the vehicle model directly (Monte Carlo)")
     p.add_argument("--faults", action="append", default=[], metavar="KIND.FIELD=VALUE,...|FILE.yaml",
                    help="emulator faults over the scenario's faults: section, e.g. array.dropout_prob=0.15,"
                         "vehicles.2.array.silent=true, or a YAML file with a faults: section (repeatable)")
