@@ -29,7 +29,7 @@ from vehicle.comms.state_packet import PACKET_BYTES
 from vehicle.log import LogReport, LogWriter, Record, read_log
 
 METRIC_TOPICS = frozenset({"vehicle_truth", "source_truth", "source_estimate", "command", "fusion", "modem_tx",
-                           "packet_rx", "mission"})
+                           "packet_rx", "mission", "control_mode"})
 """The topics :func:`metrics_of` reads; the others are passed over."""
 
 

@@ -23,7 +23,7 @@ from sim_backend.bench.plan import Plan, load_plan, make_plan, write_configs, wr
 from sim_backend.faults import FaultPlan
 from sim_backend.metrics import acceptance
 from sim_backend.scenario import Scenario, load_scenario
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 
@@ -127,7 +127,3 @@ def serve(sc: Scenario, plan: Plan, out: Path, devices: Path, duration_s: float)
     if rows:
         print("commands followed (sim_backend/bench/following.py):\n" + table(rows), flush=True)
     return 0
-
-
-COMMAND = Command("bench", "serve a scenario's devices on their wire protocols for cotrack run (hardware in loop)",
-                  _main)

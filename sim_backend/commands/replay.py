@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from sim_backend.replay import DECISIONS, compare, replay
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 
@@ -40,6 +40,3 @@ def _main(argv: list[str]) -> int:
     for d in diffs[:20]:
         print("  " + d)
     return 0 if not diffs else 1
-
-
-COMMAND = Command("replay", "feed a run's raw device log back through the real drivers; compare the decisions", _main)

@@ -26,7 +26,7 @@ from typing import Any
 from sim_backend.overrides import parse_value
 from sim_backend.runner import COMMS_LEVELS, FIDELITIES
 from sim_backend.study import CSV_FIELDS, local_executor, make_tasks, run_study
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 REASONS = ("geometry", "separation", "broadside", "source_error", "clearance", "standoff", "speed", "crashed")
@@ -199,6 +199,3 @@ def _main(argv: list[str]) -> int:
             print(f"cotrack: figures skipped: {exc}", file=sys.stderr)
     print(f"wrote {out / 'runs.csv'}, {out / 'summary.txt'}" + "".join(f", {f}" for f in figures))
     return 0
-
-
-COMMAND = Command("study", "Monte Carlo over seeds, parameter grids and random mission families", _main)

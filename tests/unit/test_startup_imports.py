@@ -29,6 +29,6 @@ def test_a_short_mission_imports_no_scipy_matplotlib_or_pymavlink(tmp_path: Path
     mods = _modules_after("import contextlib, io\nfrom vehicle.cli import main\n"
                           "with contextlib.redirect_stdout(io.StringIO()):\n"
                           f"    assert main(['sim', 'claytor-lake', '--duration', '1', '--no-plots', '--quiet', "
-                          f"'--out', {str(out)!r}]) == 0")
+                          f"'--nav', 'topic', '--autopilot', 'topic', '--out', {str(out)!r}]) == 0")
     assert "sim_backend.runner" in mods  # it did run
     assert not [m for m in mods if m.split(".")[0] in ("scipy", "matplotlib", "pymavlink")]

@@ -7,7 +7,6 @@ from pathlib import Path
 
 from vehicle.commands import Command, config_error_exit, parser
 from vehicle.config.schema import ConfigError, load_file
-from vehicle.config.vehicle_config import VehicleConfig
 
 
 def _main(argv: list[str]) -> int:
@@ -21,6 +20,8 @@ def _main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     if not a.duration >= 0.0:
         return config_error_exit(ConfigError("--duration", "duration", "a number of seconds >= 0", a.duration))
+    from vehicle.config.vehicle_config import VehicleConfig  # numpy: not for 'cotrack --help'
+
     try:
         cfg = load_file(VehicleConfig, a.config)
         from vehicle.onboard.service import Service
