@@ -15,23 +15,34 @@ its last packet (``vehicle.observer``; ``Member.clearance_std_m``). A teammate's
 decisions (its standoff) are predicted with its navigation std, not with this vehicle's
 uncertainty about it: that is what the teammate itself uses.
 
-A pair already nearer than its grown clearance (a team launched abreast 15 m apart) must
-not close further (to within ``CLOSING_TOLERANCE_M``) rather than break away at once: two
-vehicles on parallel courses keep them, and a closing one turns or slows.
+A pair nearer than its grown clearance, now or at any time over the horizon, must not
+close further (to within ``CLOSING_TOLERANCE_M``) rather than break away at once: a team
+launched abreast 15 m apart, or a neighbour on a parallel course whose copy's std grows
+past its distance over the horizon, keeps its course, and a closing one turns or slows.
 
 **The filter** (:func:`filter_commands`) checks each command ``safety_horizon_s`` ahead:
 the vehicle on the arc of its command, every teammate on the arc of the command predicted
 for it, the source moving with its estimated velocity, and the stds growing over the
 horizon. A command that keeps every margin passes unchanged. Otherwise the filter picks,
-from a fixed set of candidate commands (three speeds times the nominal and five yaw
-rates), the one nearest the nominal that keeps every margin (turning to starboard on a
-tie, as both vehicles of a head-on encounter then do); if none keeps them all, the one
-with the largest worst margin. A vehicle already inside its hard standoff radius cannot be
-sure it is outside: it slows to ``v_min`` and turns away, whatever the law asked for: the
-command nearest the law's among those that do not close the range while turning a
-quarter and open it at ``standoff_open_mps`` after (until the hard radius), so that an
-unknown current or a drifting estimate does not carry it in; if none does, the one that
-opens it most.
+from a fixed set of candidate commands (three speeds times the nominal, straight and
+``TURN_FRACTIONS`` of the turn-rate limit each way: a slow predicted drift gets a gentle
+correction, not a hard turn into another teammate), the one nearest the nominal that keeps
+every margin. A tie goes away from the nearest teammate when it is abeam, to starboard when
+it is ahead or astern (both vehicles of a head-on encounter then turn the same way). If
+none keeps every margin, the nearest that keeps the standoff and the *bare* clearance
+(``vehicle_clearance_m`` plus the navigation stds, without the copies' grown std: a copy
+last heard from minutes ago is no reason to run in on the source); if none keeps those,
+the one with the largest worst margin of those two.
+
+A vehicle already inside its hard standoff radius cannot be sure it is outside: it slows
+to ``v_min`` and turns away, whatever the law asked for: the command nearest the law's
+among those that do not close the range while turning a quarter and open it at
+``standoff_open_mps`` after (until the hard radius), so that an unknown current or a
+drifting estimate does not carry it in; if none does, the one that opens it most. Where it
+can (within ``OPEN_SIDE_TOLERANCE_M`` when nothing keeps every margin) it turns the team's
+way, leaving the source on the side the team circles it: a team launched abreast near the
+source, before its vehicles have heard from each other, turns together and keeps its
+spacing.
 """
 
 from __future__ import annotations
