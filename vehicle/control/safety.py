@@ -56,7 +56,7 @@ from vehicle.control.interface import CommandPair, Member, SourceBelief
 CLOSING_TOLERANCE_M = 1.0  # "not closing" on a teammate already inside the grown clearance, to within this
 TURN_FRACTIONS = (0.08, 0.2, 0.5, 1.0)  # candidate yaw rates of the filter, as fractions of the limit
 ABEAM_MIN_RAD = math.radians(30.0)  # a teammate more than this off the bow or stern is abeam
-OPEN_SIDE_TOLERANCE_M = 5.0  # opening with no candidate keeping every margin: the team's side, if within this
+OPEN_SIDE_TOLERANCE_M = 5.0  # opening, nothing keeping every margin: the team's side if its standoff is this near
 NEAR_MIN_M = 10.0  # the nearest the source is assumed on the line of sight, when the range is that uncertain
 
 
@@ -289,7 +289,8 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                     best_ok = (dist, (v, w))
                 if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
                     best_bare = (dist, (v, w))
-                score = min(s_m, b_m) + 1e-3 * (w > 0.0) + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
+                # the team's side lifts the standoff margin only, never the clearance
+                score = min(s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0), b_m) + 1e-3 * (w > 0.0)
                 if score > best_any[0]:
                     best_any = (score, (v, w))
         # every margin; else the standoff and the bare clearance (a stale copy's grown std is no
