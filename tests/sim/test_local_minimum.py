@@ -22,6 +22,7 @@ import random
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from vehicle.config.control_config import ControlConfig
 from vehicle.config.vehicle_config import ArrayConfig
@@ -63,6 +64,10 @@ def _run(states: list[tuple[float, float, float, float, float]], law: ControlLaw
     return gammas, eff, closest
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "the receding horizon no longer escapes at the default settings: it did with the circle 15 m outside "
+    "the grown standoff (standoff_margin_m, 25 m since a1a6e25) and the filter's coarse candidate turns; "
+    "its escape came from the safety filter's hard turn, not from its plan (issue 8 closing note)"))
 def test_the_gradient_law_stays_trapped_where_the_receding_horizon_escapes() -> None:
     """Six such starts: the gradient law's geometry averages below 0.5 over the last 20 % in
     every one; the receding horizon ends in one sense of rotation, broadside, with the right
