@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 
 from sim_backend import control_metrics as cm
+from sim_backend.nav_metrics import NAV_TOPICS, nav_metrics_of
 from vehicle.comms.state_packet import PACKET_BYTES
 from vehicle.log import LogReport, LogWriter, Record, read_log
 
 METRIC_TOPICS = frozenset({"vehicle_truth", "source_truth", "source_estimate", "command", "fusion", "modem_tx",
-                           "packet_rx", "mission"})
+                           "packet_rx", "mission", "control_mode"})
 """The topics :func:`metrics_of` reads; the others are passed over."""
 
 
@@ -39,23 +40,45 @@ def compute_metrics(log_path: Path, duration_s: float, standoff_m: float,
     return metrics_of(read_log(log_path, report), duration_s, standoff_m)
 
 
+Row = tuple[float, str, str, tuple[str, ...], tuple[Any, ...]]
+
+
 class LiveMetrics:
-    """The records of :data:`METRIC_TOPICS` kept as ``log`` writes them (its values as logged), for
-    :func:`metrics_of` at the end of the run: the numbers :func:`compute_metrics` gives for the log."""
+    """The records of :data:`METRIC_TOPICS` and of ``nav_metrics.NAV_TOPICS`` kept as ``log``
+    writes them (its values as logged), for :func:`metrics_of` and ``nav_metrics.nav_metrics_of``
+    at the end of the run: the numbers :func:`compute_metrics` and ``compute_nav_metrics`` give
+    for the log."""
 
     def __init__(self, log: LogWriter) -> None:
-        self._rows: list[tuple[float, str, str, tuple[str, ...], tuple[Any, ...]]] = []
+        self._rows: list[Row] = []
+        self._nav_rows: list[Row] = []  # those of NAV_TOPICS that METRIC_TOPICS leaves out
         log.tap(METRIC_TOPICS, self._add)
+        log.tap(NAV_TOPICS - METRIC_TOPICS, self._add_nav)
 
     def _add(self, t_s: float, node: str, topic: str, names: tuple[str, ...], values: tuple[Any, ...]) -> None:
         self._rows.append((t_s, node, topic, names, values))
+
+    def _add_nav(self, t_s: float, node: str, topic: str, names: tuple[str, ...], values: tuple[Any, ...]) -> None:
+        self._nav_rows.append((t_s, node, topic, names, values))
 
     def records(self) -> Iterator[Record]:
         for t_s, node, topic, names, values in self._rows:
             yield Record(t_s, node, topic, dict(zip(names, values)))
 
+    def nav_records(self) -> Iterator[Record]:
+        """The records of ``NAV_TOPICS``, each topic's in the order written (the navigation
+        metrics read no order across topics)."""
+        for rows in (self._rows, self._nav_rows):
+            for t_s, node, topic, names, values in rows:
+                if topic in NAV_TOPICS:
+                    yield Record(t_s, node, topic, dict(zip(names, values)))
+
     def metrics(self, duration_s: float, standoff_m: float) -> dict[str, Any]:
         return metrics_of(self.records(), duration_s, standoff_m)
+
+    def navigation(self, current_mps: tuple[float, float]) -> dict[int, dict[str, Any]]:
+        """``nav_metrics.compute_nav_metrics`` of the run, from the records kept."""
+        return nav_metrics_of(self.nav_records(), current_mps)
 
 
 def metrics_of(records: Iterable[Record], duration_s: float, standoff_m: float) -> dict[str, Any]:

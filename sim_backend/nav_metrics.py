@@ -10,30 +10,48 @@ the scenario's true current, with the filter's current std; the final sound spee
 number of surfacings for navigation (``mission`` records ``navigation_surface``), the
 fraction of the mission spent at GPS depth (``surface_fraction``) and the navigation's
 counters from its last ``health`` record.
+
+Two ways in, one computation (:func:`nav_metrics_of` over the records of :data:`NAV_TOPICS`):
+:func:`compute_nav_metrics` reads a log file (``cotrack metrics DIR``), and
+``sim_backend.metrics.LiveMetrics`` keeps the same records as the log writer writes them, so
+``cotrack sim`` gives the summary without reading its log back.
 """
 
 from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sim_backend.world.world import GPS_MAX_DEPTH_M
-from vehicle.log import read_log
+from vehicle.log import Record, read_log
+
+NAV_TOPICS = frozenset({"vehicle_truth", "nav", "health", "mission"})
+"""The topics :func:`nav_metrics_of` reads; the others are passed over."""
 
 
 def compute_nav_metrics(log_path: Path, current_mps: tuple[float, float] = (0.0, 0.0),
                         final_window_s: float = 60.0) -> dict[int, dict[str, Any]]:
+    """The navigation metrics of the run logged at ``log_path`` (module docstring)."""
+    return nav_metrics_of(read_log(log_path), current_mps, final_window_s)
+
+
+def nav_metrics_of(records: Iterable[Record], current_mps: tuple[float, float] = (0.0, 0.0),
+                   final_window_s: float = 60.0) -> dict[int, dict[str, Any]]:
+    """The navigation metrics from a run's records (those of other topics are passed over)."""
     truth: dict[int, list[tuple[float, float, float]]] = defaultdict(list)
     surface: dict[int, list[bool]] = defaultdict(list)
     nav: dict[int, list[tuple[float, ...]]] = defaultdict(list)
     last_nav: dict[int, dict[str, Any]] = {}
     counters: dict[int, dict[str, int]] = {}
     surfacings: dict[int, int] = defaultdict(int)
-    for rec in read_log(log_path):
+    for rec in records:
+        if rec.topic not in NAV_TOPICS:
+            continue
         d = rec.data
         if rec.node == "world":
             if rec.topic == "vehicle_truth":
@@ -92,7 +110,12 @@ SUMMARY_KEYS = ("rms_m", "final_m", "max_m", "within_3sigma", "current_error_mps
 
 def navigation_summary(log_path: Path, current_mps: tuple[float, float]) -> dict[str, dict[str, Any]]:
     """What ``metrics.json`` keeps of :func:`compute_nav_metrics` (``navigation``), per vehicle."""
-    return {str(v): {k: d[k] for k in SUMMARY_KEYS} for v, d in compute_nav_metrics(log_path, current_mps).items()}
+    return summary_of(compute_nav_metrics(log_path, current_mps))
+
+
+def summary_of(nav: dict[int, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """What ``metrics.json`` keeps of the navigation metrics ``nav``, per vehicle."""
+    return {str(v): {k: d[k] for k in SUMMARY_KEYS} for v, d in nav.items()}
 
 
 def current_convergence(log_path: Path, vehicle_id: int,

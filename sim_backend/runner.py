@@ -58,6 +58,12 @@ class RunResult:
         sc = self.scenario
         return self.live.metrics(sc.duration_s, sc.vehicle.control.standoff_m)
 
+    def navigation(self) -> dict[int, dict[str, Any]]:
+        """The run's navigation metrics (``sim_backend.nav_metrics``) from what was logged."""
+        assert self.live is not None
+        sc = self.scenario
+        return self.live.navigation((sc.current_north_mps, sc.current_east_mps))
+
 
 # Device levels beyond the topic-level defaults: each is a sim_backend module whose
 # ``attach(sim)`` creates the emulators (as world tasks), registers their sim:// streams

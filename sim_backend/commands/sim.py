@@ -21,7 +21,7 @@ from sim_backend import run_dir
 from sim_backend.commands import SIM
 from sim_backend.family import family_mission, is_family
 from sim_backend.faults import FaultPlan
-from sim_backend.nav_metrics import navigation_summary
+from sim_backend.nav_metrics import summary_of
 from sim_backend.overrides import apply_all, parse_pair
 from sim_backend.run_dir import OutputError
 from sim_backend.runner import AUTOPILOT_LEVELS, COMMS_LEVELS, FIDELITIES, NAV_LEVELS, run_scenario
@@ -147,7 +147,7 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
                           f"{res.log_error}; the log holds {kept} up to then, readable "
                           f"('cotrack metrics {out}' scores it once there is room)", run_dir.EXIT_RUNTIME)
     m = res.metrics()  # kept as the log was written: the numbers 'cotrack metrics' reads from it
-    nav = navigation_summary(res.log_path, (sc.current_north_mps, sc.current_east_mps))
+    nav = summary_of(res.navigation())  # as navigation_summary(log) would read it back
     metrics = {"scenario": sc.name, "seed": sc.seed, "comms": a.comms, "fidelity": a.fidelity, "nav": a.nav,
                "autopilot": a.autopilot,
                "duration_s": sc.duration_s, "wall_s": res.wall_s,

@@ -1,6 +1,6 @@
 """Event-driven emulation (issue 11): drivers and emulators polled only when input or a timer is
 due give the same log, byte for byte, as polling them at every tick; the live metrics are the
-numbers read back from the log."""
+numbers read back from the log (mission and navigation metrics)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from typing import Any
 import pytest
 
 from sim_backend.metrics import compute_metrics
+from sim_backend.nav_metrics import compute_nav_metrics
 from sim_backend.runner import Simulation, run_scenario
 from sim_backend.scenario import load_scenario
 from vehicle.log import LogWriter
@@ -64,3 +65,7 @@ def test_live_metrics_are_the_metrics_of_the_log(tmp_path: Path) -> None:
     read_back = compute_metrics(res.log_path, sc.duration_s, sc.vehicle.control.standoff_m)
     assert _same(live, read_back), (live, read_back)
     assert live["packets_sent"] > 0 and math.isfinite(live["separation_rad"])
+    current = (sc.current_north_mps, sc.current_east_mps)
+    nav_live, nav_read = res.navigation(), compute_nav_metrics(res.log_path, current)
+    assert _same(nav_live, nav_read), (nav_live, nav_read)
+    assert sorted(nav_live) == [1, 2] and all(math.isfinite(v["rms_m"]) and v["counters"] for v in nav_live.values())

@@ -1,12 +1,13 @@
 """Every topic the metrics read is one the live accumulator keeps (sim_backend/metrics.py): the
-topics ``metrics_of`` compares ``rec.topic`` with, found in its source, are all in METRIC_TOPICS."""
+topics ``metrics_of`` compares ``rec.topic`` with, found in its source, are all in METRIC_TOPICS
+(``nav_metrics.nav_metrics_of``'s in NAV_TOPICS)."""
 
 from __future__ import annotations
 
 import ast
 import inspect
 
-from sim_backend import metrics
+from sim_backend import metrics, nav_metrics
 
 
 def _compared_topics(fn: object) -> set[str]:
@@ -26,3 +27,9 @@ def test_every_topic_the_metrics_read_is_kept_live() -> None:
     read = _compared_topics(metrics.metrics_of)
     assert {"vehicle_truth", "source_estimate", "modem_tx"} <= read  # the scan finds them
     assert read <= metrics.METRIC_TOPICS, sorted(read - metrics.METRIC_TOPICS)
+
+
+def test_every_topic_the_navigation_metrics_read_is_kept_live() -> None:
+    read = _compared_topics(nav_metrics.nav_metrics_of)
+    assert {"vehicle_truth", "nav", "health", "mission"} <= read
+    assert read <= nav_metrics.NAV_TOPICS, sorted(read - nav_metrics.NAV_TOPICS)
