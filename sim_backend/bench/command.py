@@ -20,10 +20,11 @@ from pathlib import Path
 from types import FrameType
 
 from sim_backend.bench.plan import Plan, load_plan, make_plan, write_configs, write_plan
+from sim_backend.commands import BENCH
 from sim_backend.faults import FaultPlan
 from sim_backend.metrics import acceptance
 from sim_backend.scenario import Scenario, load_scenario
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 
@@ -129,5 +130,4 @@ def serve(sc: Scenario, plan: Plan, out: Path, devices: Path, duration_s: float)
     return 0
 
 
-COMMAND = Command("bench", "serve a scenario's devices on their wire protocols for cotrack run (hardware in loop)",
-                  _main)
+COMMAND = BENCH  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs

@@ -9,8 +9,9 @@ import json
 import sys
 from pathlib import Path
 
+from sim_backend.commands import REPLAY
 from sim_backend.replay import DECISIONS, compare, replay
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 
@@ -42,4 +43,4 @@ def _main(argv: list[str]) -> int:
     return 0 if not diffs else 1
 
 
-COMMAND = Command("replay", "feed a run's raw device log back through the real drivers; compare the decisions", _main)
+COMMAND = REPLAY  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs

@@ -23,10 +23,11 @@ from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import Any
 
+from sim_backend.commands import STUDY
 from sim_backend.overrides import parse_value
 from sim_backend.runner import COMMS_LEVELS, FIDELITIES
 from sim_backend.study import CSV_FIELDS, local_executor, make_tasks, run_study
-from vehicle.commands import Command, config_error_exit, parser
+from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
 
 REASONS = ("geometry", "separation", "broadside", "source_error", "clearance", "standoff", "speed", "crashed")
@@ -201,4 +202,4 @@ def _main(argv: list[str]) -> int:
     return 0
 
 
-COMMAND = Command("study", "Monte Carlo over seeds, parameter grids and random mission families", _main)
+COMMAND = STUDY  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs

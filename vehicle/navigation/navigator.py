@@ -35,7 +35,6 @@ from collections import Counter
 from collections.abc import Iterable
 
 import numpy as np
-from scipy.stats import chi2
 
 from vehicle import topics as T
 from vehicle.bus import Bus
@@ -44,6 +43,7 @@ from vehicle.comms.state_packet import FLAG_AT_SURFACE, FLAG_TOPSIDE
 from vehicle.config.vehicle_config import NavigationConfig
 from vehicle.geo import to_ned
 from vehicle.geometry import is_finite, wrap_pi
+from vehicle.navigation.chi2 import chi2_quantile
 from vehicle.navigation.ekf import CN, CS, DIM, POS, NavEkf, major_std, past_position_jacobian, range_model
 from vehicle.navigation.history import Displacement, DrHistory
 
@@ -89,8 +89,8 @@ class Navigator:
         self.last_gps_std_m = math.nan
         self.correction_n = self.correction_e = 0.0  # position moved by resurfacing, since take_correction()
         self.resurfaced_t_s = -math.inf
-        self.gps_gate = float(chi2.ppf(cfg.gps_gate_probability, 2))
-        self.range_gate = float(chi2.ppf(cfg.range_gate_probability, 1))
+        self.gps_gate = chi2_quantile(cfg.gps_gate_probability, 2)
+        self.range_gate = chi2_quantile(cfg.range_gate_probability, 1)
         self.timing_var_s2 = ClockErrorModel().timing_variance_s2()
         self.q_current = cfg.current_change_mps_per_h**2 / 3600.0
         self.q_sound_speed = SOUND_SPEED_CHANGE_MPS_PER_H**2 / 3600.0
