@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vehicle.navigation.bounded_min import minimize_bounded
+
 N, E, CN, CE, CS = range(5)
 DIM = 5
 POS = slice(0, 2)
@@ -167,11 +169,7 @@ def split_ci_trace(w: float, P: np.ndarray, h: np.ndarray, r_ind: float, r_dep: 
 
 def split_ci_weight(P: np.ndarray, h: np.ndarray, r_ind: float, r_dep: float) -> float:
     """The weight w in (0, 1) that minimizes :func:`split_ci_trace` (1.0: no update helps)."""
-    from scipy.optimize import minimize_scalar  # here: its import costs 0.5 s CPU, a 1 s mission has no range
-
-    res = minimize_scalar(split_ci_trace, bounds=(1e-4, 1.0 - 1e-6), args=(P, h, r_ind, r_dep),
-                          method="bounded", options={"xatol": 1e-5})
-    w = float(res.x)
+    w = float(minimize_bounded(lambda w: split_ci_trace(w, P, h, r_ind, r_dep), 1e-4, 1.0 - 1e-6, xatol=1e-5)[0])
     if not math.isfinite(w) or split_ci_trace(w, P, h, r_ind, r_dep) >= float(np.trace(P[POS, POS])):
         return 1.0
     return w
