@@ -20,7 +20,6 @@ from pathlib import Path
 from types import FrameType
 
 from sim_backend.bench.plan import Plan, load_plan, make_plan, write_configs, write_plan
-from sim_backend.commands import BENCH
 from sim_backend.faults import FaultPlan
 from sim_backend.metrics import acceptance
 from sim_backend.scenario import Scenario, load_scenario
@@ -128,6 +127,3 @@ def serve(sc: Scenario, plan: Plan, out: Path, devices: Path, duration_s: float)
     if rows:
         print("commands followed (sim_backend/bench/following.py):\n" + table(rows), flush=True)
     return 0
-
-
-COMMAND = BENCH  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs

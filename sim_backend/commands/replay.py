@@ -9,7 +9,6 @@ import json
 import sys
 from pathlib import Path
 
-from sim_backend.commands import REPLAY
 from sim_backend.replay import DECISIONS, compare, replay
 from vehicle.commands import config_error_exit, parser
 from vehicle.config.schema import ConfigError
@@ -41,6 +40,3 @@ def _main(argv: list[str]) -> int:
     for d in diffs[:20]:
         print("  " + d)
     return 0 if not diffs else 1
-
-
-COMMAND = REPLAY  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs

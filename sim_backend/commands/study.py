@@ -23,7 +23,6 @@ from concurrent.futures import Executor, Future
 from pathlib import Path
 from typing import Any
 
-from sim_backend.commands import STUDY
 from sim_backend.overrides import parse_value
 from sim_backend.runner import COMMS_LEVELS, FIDELITIES
 from sim_backend.study import CSV_FIELDS, local_executor, make_tasks, run_study
@@ -200,6 +199,3 @@ def _main(argv: list[str]) -> int:
             print(f"cotrack: figures skipped: {exc}", file=sys.stderr)
     print(f"wrote {out / 'runs.csv'}, {out / 'summary.txt'}" + "".join(f", {f}" for f in figures))
     return 0
-
-
-COMMAND = STUDY  # declared in sim_backend/commands/__init__.py (the entry point), this module imported when it runs
