@@ -25,7 +25,8 @@ DEPLOY = ROOT / "deploy"
 UNIT = DEPLOY / "cotrack.service"
 FLIGHT_COMMANDS = {"run", "probe", "config", "keygen"}
 SIM_COMMANDS = {"sim", "bench", "emulate", "benchmark", "scenario", "plot"}
-DEPS = ("numpy", "numpy.libs", "scipy", "scipy.libs", "yaml", "_yaml", "serial", "pymavlink", "lxml", "fastcrc", "orjson")
+DEPS = ("numpy", "numpy.libs", "scipy", "scipy.libs", "yaml", "_yaml", "serial", "pymavlink", "lxml", "fastcrc",
+        "orjson")
 
 
 def _analyze(*args: str) -> subprocess.CompletedProcess[str]:
