@@ -4,7 +4,9 @@
 time of calls nested inside it (a log write inside a driver poll, the control law inside the
 control step) to their own part and not twice. :func:`instrument` wraps the parts of a built
 :class:`~sim_backend.runner.Simulation` before it runs: every scheduler task, poll and topic
-trigger by what it is, the control law, and the log writer. The wrappers cost about a
+trigger by what it is, the control law (the own command and the teammates' predicted ones), the
+safety filter (``vehicle.pilot``'s ``filter_commands``, wrapped in that module until the undo
+:func:`instrument` returns is called) and the log writer. The wrappers cost about a
 microsecond a call, so an instrumented run is for the shares, not for the timing itself.
 """
 
@@ -16,8 +18,8 @@ from typing import Any
 
 from hal.linux.clock import HostStopwatch
 
-PARTS = ("control law", "control step", "estimation", "navigation", "comms link", "drivers", "emulators",
-         "world", "log", "scheduler, bus, runner")
+PARTS = ("control law", "safety filter", "control step", "estimation", "navigation", "comms link", "drivers",
+         "emulators", "world", "log", "scheduler, bus, runner")
 _WORLD_TASKS = {"physics", "nav_sensors", "gps", "array", "truth"}
 
 
@@ -68,8 +70,9 @@ def _trigger_part(callback: Any) -> str:
     return "comms link"
 
 
-def instrument(sim: Any, ledger: Ledger) -> None:
-    """Wrap ``sim``'s parts (a built, not yet run ``Simulation``) so that ``ledger`` books them."""
+def instrument(sim: Any, ledger: Ledger) -> Callable[[], None]:
+    """Wrap ``sim``'s parts (a built, not yet run ``Simulation``) so that ``ledger`` books them;
+    returns the undo of the one module-level wrapper (the safety filter's)."""
     for sched in sim.order:
         world = sched is sim.world_sched
         for task in sched.tasks:
@@ -81,10 +84,23 @@ def instrument(sim: Any, ledger: Ledger) -> None:
             subs[topic] = [ledger.wrap(_trigger_part(cb), cb) for cb in callbacks]
     for node in sim.nodes.values():
         node.law.commands = ledger.wrap("control law", node.law.commands)
+        if hasattr(node.law, "command_of"):  # a teammate's command, predicted on its estimate
+            node.law.command_of = ledger.wrap("control law", node.law.command_of)
     log = sim.log
     if log is not None:
         log.write = ledger.wrap("log", log.write)
         log.flush = ledger.wrap("log", log.flush)
+    from vehicle import pilot
+
+    filt = getattr(pilot, "filter_commands", None)
+    if filt is None:
+        return lambda: None
+    pilot.filter_commands = ledger.wrap("safety filter", filt)
+
+    def undo() -> None:
+        pilot.filter_commands = filt
+
+    return undo
 
 
 def shares(ledger: Ledger, total_cpu_s: float) -> dict[str, float]:

@@ -57,12 +57,13 @@ def team(sc: Scenario, n: int, duration_s: float) -> Scenario:
 def simulate(sc: Scenario, level: Level, ledger: Ledger | None = None) -> Simulation:
     """One mission at ``level``, the log to memory; with ``ledger``, instrumented (:mod:`.ledger`)."""
     sim = Simulation(sc, LogWriter(stream=io.StringIO()), level.comms, level.fidelity, level.nav, level.autopilot)
-    if ledger is not None:
-        instrument(sim, ledger)
+    undo = instrument(sim, ledger) if ledger is not None else None
     try:
         sim.run()
     finally:
         sim.close()
+        if undo is not None:
+            undo()
     return sim
 
 

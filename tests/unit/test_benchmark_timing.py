@@ -43,3 +43,14 @@ def test_log_codec_table_compares_the_encoders() -> None:
     table = log_codec.run(duration_s=30.0, rounds=1)
     for label in ("encode: json (standard library)", "encode: orjson", "decode: orjson.loads", "read_log", "x stdlib"):
         assert label in table, label
+
+
+def test_the_ledger_books_the_safety_filter_and_lets_it_go() -> None:
+    from vehicle import pilot
+
+    original = pilot.filter_commands
+    sc = scaling.team(scaling.load_scenario("claytor-lake"), 2, 60.0)
+    total, split = scaling.breakdown(sc, scaling.LEVELS["topic"])
+    assert pilot.filter_commands is original  # the module-level wrapper is undone
+    assert split["safety filter"] > 0.0  # (the law starts later: the first minute is the search)
+    assert abs(sum(split.values()) - total) < 1e-6 * max(1.0, total)
