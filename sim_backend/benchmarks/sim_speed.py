@@ -39,6 +39,7 @@ from dataclasses import replace
 import numpy as np
 
 from hal.linux.clock import HostStopwatch
+from sim_backend.benchmarks import scaling
 from sim_backend.benchmarks.estimator import time_predict_update_us
 from sim_backend.benchmarks.timing import best_of, header, repeat
 from sim_backend.runner import run_scenario
@@ -214,6 +215,11 @@ def run(scenario: str = "claytor-lake", repeats: int = 3, duration_s: float | No
     other = mission.cpu_s - total
     lines.append(f"{'other (world, scheduler, nav, ...)':<36}{'':>9}{other:>9.3f}"
                  f"{100.0 * other / mission.cpu_s:>7.0f}%  remainder")
+    lines += ["", "where the CPU goes, measured: one instrumented run of the mission (benchmarks.ledger, "
+              "each part's own CPU; wrappers add about 1 us a call)", f"{'part':<36}{'CPU s':>9}{'share':>8}"]
+    spent, split = scaling.breakdown(sc, scaling.Level("mission", comms=comms, fidelity=fidelity))
+    for part, cpu_s in split.items():
+        lines.append(f"{part:<36}{cpu_s:>9.3f}{100.0 * cpu_s / spent:>7.0f}%")
     return "\n".join(lines)
 
 

@@ -35,7 +35,9 @@ def test_sim_speed_table_on_a_short_mission() -> None:
     table = sim_speed.run("claytor-lake", repeats=1, duration_s=60.0, calls=20)
     for label in ("wall time of the mission", "simulated duration", "real-time factor", ">= 2500 x real time",
                   "GEKF predict + update <= 5 us", "x EKF", "CPU time of the mission", "objective evaluate, 2 vehicles",
-                  "GradientLaw.commands, 2 vehicles", "bus publish + log write", "other"):
+                  "GradientLaw.commands, 2 vehicles", "bus publish + log write", "other",
+                  "where the CPU goes, measured",
+                  "safety filter", "control law", "scheduler, bus, runner"):
         assert label in table, label
     assert "60 s simulated" in table
 
