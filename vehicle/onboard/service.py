@@ -227,7 +227,10 @@ class Service:
             return
         self.stop_reason = reason
         self.info["stop_t_s"] = self.clock.now_s()  # the last frame before the stop (a replay ends there)
-        self.clock.set_frame(self.clock.real_now_s())
+        # the stop's frame: now, but never past a deadline not yet run (a poll's tick passed in a
+        # frame is taken as seen, and that poll, left with a due tick behind it, would never run
+        # again: no driver would send the stop, and the loop would spin on that deadline)
+        self.clock.set_frame(min(self.clock.real_now_s(), self.sched.next_deadline_s()))
         if isinstance(self.node, VehicleNode):  # a topside node commands nothing: it only stops
             fs = self.node.failsafe
             fs.request_stop(self.sc.stop_action)
