@@ -50,7 +50,8 @@ def test_a_topside_node_runs_broadcasts_its_gps_position_and_stops_cleanly(tmp_p
         f"id: {TOPSIDE_ID}", "role: topside", f"team: [{AUV_ID}, {TOPSIDE_ID}]",
         f"datum_lat_deg: {DATUM[0]}", f"datum_lon_deg: {DATUM[1]}",
         "comms:", f"  key_file: {key}", "  interval_s: 2.0",
-        "devices:", f"  modem: serial://{pty / f'modem{TOPSIDE_ID}'}?baud=19200", f"  gps: serial://{pty / 'gps'}?baud=9600",
+        "devices:", f"  modem: serial://{pty / f'modem{TOPSIDE_ID}'}?baud=19200",
+        f"  gps: serial://{pty / 'gps'}?baud=9600",
         "service:", f"  state_dir: {tmp_path / 'state'}", "  status_period_s: 1.0", "  persist_period_s: 1.0"]) + "\n")
     run = tmp_path / "run"
     buf = bytearray()
