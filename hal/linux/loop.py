@@ -56,10 +56,16 @@ class Watch:
 
 @dataclass
 class LoopStats:
+    """``lag_s``: how far the last deadline frame ran behind its deadline, mission seconds
+    (a loop short of CPU runs every deadline, late: its mission time falls behind the paced
+    host clock, and devices served in real time look that far ahead); ``max_lag_s`` the most."""
+
     deadline_frames: int = 0
     ready_frames: int = 0
     waits: int = 0
     muted: int = 0
+    lag_s: float = 0.0
+    max_lag_s: float = 0.0
 
 
 class Loop:
@@ -111,8 +117,13 @@ class Loop:
         """One wait and at most one frame."""
         sched, clock = self.scheduler, self.clock
         d = sched.next_deadline_s()
-        if clock.real_now_s() >= d:
+        real_s = clock.real_now_s()
+        if real_s >= d:
             clock.set_frame(d)
+            st = self.stats
+            st.lag_s = real_s - d
+            if st.lag_s > st.max_lag_s:
+                st.max_lag_s = st.lag_s
             for w in self.watches:
                 w.muted = False
             self.stats.deadline_frames += 1
@@ -122,6 +133,7 @@ class Loop:
         self._refresh()
         wait = min(self.max_wait_s, clock.mission_to_host_s(d - clock.real_now_s()))
         self.stats.waits += 1
+        self.stats.lag_s = 0.0
         events = self._sel.select(max(0.0, wait))
         for cb in self.after_wait:
             cb()

@@ -109,10 +109,12 @@ def serve(sc: Scenario, plan: Plan, out: Path, devices: Path, duration_s: float)
         bench.close()
     end_s = clock.now_s()
     write_plan(plan, devices, {"serving": False, "truth": str(bench.truth_path),
-                               "world_utc_offset_s": clock.utc_offset_s, "end_t_s": end_s})
+                               "world_utc_offset_s": clock.utc_offset_s, "end_t_s": end_s,
+                               "loop": vars(bench.loop.stats)})
     m = score(out, clock.utc_offset_s)
     fails = acceptance(m)
-    print(f"bench {sc.name}: {end_s:.0f} s simulated at pace {plan.pace:g}; separation "
+    print(f"bench {sc.name}: {end_s:.0f} s simulated at pace {plan.pace:g} (the world at most "
+          f"{bench.loop.stats.max_lag_s:.1f} s behind the clock); separation "
           f"{m['separation_deg']:.1f} deg; source error "
           + ", ".join(f"v{k} {v:.1f} m" for k, v in m["source_error_m"].items())
           + f"; packets {m['packets_received']} received of {m['packets_sent']} sent; "

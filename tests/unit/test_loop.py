@@ -122,3 +122,20 @@ def test_a_resumed_clock_continues_the_mission_time() -> None:
     assert 1234.5 <= clock.real_now_s() < 1235.0
     with pytest.raises(ValueError):
         LoopClock(pace=0.0)
+
+
+def test_a_loop_short_of_cpu_runs_every_deadline_late_and_says_how_late() -> None:
+    clock = LoopClock()
+    ticks = Ticks(clock, 0.01)
+    slow = ticks.run_due
+
+    def run_due(now_s: float) -> int:
+        time.sleep(0.02)  # each frame takes twice its period: the loop falls behind
+        return slow(now_s)
+
+    ticks.run_due = run_due  # type: ignore[method-assign]
+    loop = Loop(ticks, clock)
+    loop.run(lambda: len(ticks.seen) >= 10)
+    assert ticks.seen == pytest.approx([0.01 * (k + 1) for k in range(10)], abs=1e-12)  # none skipped
+    assert loop.stats.waits <= 2  # always behind: no wait after the first frame
+    assert loop.stats.lag_s == loop.stats.max_lag_s >= 0.08  # 10 frames of 20 ms for 10 ms of deadlines

@@ -50,6 +50,7 @@ from vehicle.onboard.rundir import RunLog, choose_run_dir, copy_config, prune_ru
 from vehicle.scheduler import Scheduler
 
 EXIT_OK, EXIT_USAGE = 0, 2
+LATE_WARN_S, LATE_CLEAR_S = 5.0, 1.0  # mission s behind the clock: warned once, then cleared
 
 
 def _with_tlog(cfg: VehicleConfig, run_dir: Path) -> VehicleConfig:
@@ -77,6 +78,7 @@ class Service:
         self.stop_at_s: float | None = None
         self._signal: str = ""
         self._wake_frame_s, self._wake_index = -1.0, 0
+        self._late = False
         # a stop asked for while the drivers are being built is carried out as soon as the loop runs
         self._old_handlers = {s: signal.signal(s, self._on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
         self.missing = missing_devices(cfg)
@@ -173,7 +175,21 @@ class Service:
         while self.log.reports:
             level, text = self.log.reports.pop(0)
             self.event(level, "log", text)
+        self._check_late()
         self.log.flush()
+
+    def _check_late(self) -> None:
+        """A loop short of CPU runs its deadlines late, its mission time behind the (paced) clock:
+        the devices' times (GPS UTC, arrivals) then look that far ahead. Said once per spell."""
+        lag_s = self.loop.stats.lag_s
+        if not self._late and lag_s > LATE_WARN_S:
+            self._late = True
+            self.event("warning", "service", f"the loop runs {lag_s:.1f} s behind its deadlines (short of CPU at "
+                                             f"pace {self.clock.pace:g}?): device times look that far ahead")
+        elif self._late and lag_s < LATE_CLEAR_S:
+            self._late = False
+            self.event("info", "service", f"the loop has caught up (the most it was behind: "
+                                          f"{self.loop.stats.max_lag_s:.1f} s)")
 
     def _persist(self) -> None:
         try:
