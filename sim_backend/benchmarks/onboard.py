@@ -39,12 +39,14 @@ def _stop(p: subprocess.Popen[bytes]) -> None:
             p.wait(5)
 
 
-def _running(run: Path) -> bool:
+def _running(run: Path, devices: set[str]) -> bool:
+    """Every device driver of the vehicle in its ``run`` state (the other health records, the
+    log's and the navigation's, say other things: ``ok``, ``gps``, ``dr``, ``range``)."""
     log = run / "log.jsonl"
     if not log.exists():
         return False
     states = {r.data["component"]: r.data["state"] for r in read_log(log) if r.topic == "health"}
-    return bool(states) and all(s in ("run", "ok") for c, s in states.items() if c != "log")
+    return devices <= set(states) and all(states[d] == "run" for d in devices)
 
 
 def run(scenario: str = "claytor-lake", pace: float = 1.0, seconds: float = 60.0) -> str:
@@ -53,7 +55,10 @@ def run(scenario: str = "claytor-lake", pace: float = 1.0, seconds: float = 60.0
         dev, cfg = Path(tmp) / "dev", Path(tmp) / "cfg"
         base = [COTRACK, "bench", scenario, "--devices", str(dev), "--pace", f"{pace:g}", "--base-port", "0"]
         subprocess.run([*base, "--print-configs", str(cfg)], check=True, capture_output=True)
-        out = Path(json.loads((dev / "bench.json").read_text())["out_dir"])
+        plan = json.loads((dev / "bench.json").read_text())
+        out = Path(plan["out_dir"])
+        # the drivers: one per device, the array's data and control ports being one driver
+        drivers = {vid: {k for k in devs if k != "array_control"} for vid, devs in plan["vehicles"].items()}
         procs: list[subprocess.Popen[bytes]] = []
         try:
             procs.append(subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -62,7 +67,7 @@ def run(scenario: str = "claytor-lake", pace: float = 1.0, seconds: float = 60.0
                                          stderr=subprocess.DEVNULL) for c in configs]
             procs += vehicles
             deadline = host.now_s() + 60.0
-            while not all(_running(out / c.stem) for c in configs):
+            while not all(_running(out / c.stem, drivers[c.stem.removeprefix("v")]) for c in configs):
                 if host.now_s() > deadline:
                     raise RuntimeError("the vehicles' devices did not all come up within 60 s")
                 host.sleep(0.5)

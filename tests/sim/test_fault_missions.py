@@ -93,8 +93,13 @@ def test_array_dropout_and_garbage_are_counted_and_a_total_dropout_holds_course(
 
 
 def test_gps_loss_dead_reckons_surfaces_for_a_fix_and_dives_when_it_returns(tmp_path: Path) -> None:
-    """v1's GPS receiver (the twin, through the real GPS driver) has no fix from 100 s to 500 s."""
-    sc = scenario(duration_s=700, failsafe={"nav_max_std_m": 10.0, "nav_recovered_std_m": 5.0})
+    """v1's GPS receiver (the twin, through the real GPS driver) has no fix from 100 s to 500 s.
+    Dead reckoning alone (no ranges: a teammate's ranges hold the std down, and a plain update
+    on a surfaced teammate's shrinks it; that is tests/sim/test_navigation.py): its std grows
+    from 0.6 m by about 1 m per 50 s, past the 5 m limit at about 340 s, the surfacing
+    there finds no fix, and the first fixes after the outage clear it."""
+    sc = scenario(duration_s=700, failsafe={"nav_max_std_m": 5.0, "nav_recovered_std_m": 3.0},
+                  navigation={"use_ranges": False})
     m = Mission(sc, tmp_path, nav="wire")
     gps = m.sim.attachments["gps_nmea"][1]
 
