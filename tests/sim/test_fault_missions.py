@@ -66,30 +66,32 @@ def test_a_modem_silent_for_120_s_goes_stale_recovers_and_the_team_carries_on(tm
 
 
 def test_array_dropout_and_garbage_are_counted_and_a_total_dropout_holds_course(tmp_path: Path) -> None:
-    m = Mission(scenario(duration_s=560), tmp_path, comms="fast", fidelity="signal")
+    """The faults come while the source is in detection range (from about 400 s in seed 1: before,
+    the team circles 250-320 m from it and hears few bearings with or without faults)."""
+    m = Mission(scenario(duration_s=700), tmp_path, comms="fast", fidelity="signal")
 
     def faults(**kw: float) -> None:
         for emu in m.sim.attachments["hydrophone_array"].values():
             emu.with_faults(stream=ArrayFaults(**kw))
 
-    m.at(250, lambda: faults(dropout_prob=0.15, garbage_prob=0.3))
-    m.at(400, lambda: faults(dropout_prob=1.0))
-    m.at(460, lambda: faults())
+    m.at(420, lambda: faults(dropout_prob=0.15, garbage_prob=0.3))
+    m.at(540, lambda: faults(dropout_prob=1.0))
+    m.at(600, lambda: faults())
     m.run()
     for node in ("v1", "v2"):
         bearings = [r.t_s for r in m.records(node, "bearing")]
-        assert len([t for t in bearings if 260 < t < 400]) > 20, "bearings still come through the bad stream"
-        assert not [t for t in bearings if 402 < t < 460]
-        assert [t for t in bearings if t > 470], "and again after the dropout"
+        assert len([t for t in bearings if 430 < t < 540]) > 20, "bearings still come through the bad stream"
+        assert not [t for t in bearings if 542 < t < 600]
+        assert [t for t in bearings if t > 610], "and again after the dropout"
         c = _counters(m, node, "array")
         assert c["bad_datagrams"] > 50 and c["reasm_gaps"] > 10  # garbage counted, dropouts bridged
         states = _states(m, node, "array")
-        assert any(s == "stale" and 400 < t < 410 for t, s in states)
-        assert any(s == "run" and t >= 460 for t, s in states)
-        stale = next(t for t, s in states if s == "stale" and 400 < t < 410)
+        assert any(s == "stale" and 540 < t < 550 for t, s in states)
+        assert any(s == "run" and t >= 600 for t, s in states)
+        stale = next(t for t, s in states if s == "stale" and 540 < t < 550)
         ev = [r for r in m.records(node, "failsafe") if r.data["name"] == "array_stale"]
         assert ev and ev[0].data["action"] == "hold_course" and stale + 30 <= ev[0].t_s <= stale + 31.5
-        assert not ev[-1].data["active"] and ev[-1].t_s > 460
+        assert not ev[-1].data["active"] and ev[-1].t_s > 600
 
 
 def test_gps_loss_dead_reckons_surfaces_for_a_fix_and_dives_when_it_returns(tmp_path: Path) -> None:
