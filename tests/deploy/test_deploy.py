@@ -4,7 +4,7 @@ verifies; uninstall.sh removes it; the udev rules give the four stable names.
 
 systemd-analyze verify exits 0 even on errors (peers.md §5.2): any output is a failure. The
 install test skips the download of the dependencies (``--pip-args --no-deps``) and lends the
-flight venv this venv's numpy, scipy, yaml, serial and pymavlink through PYTHONPATH (links to
+flight venv this venv's numpy, scipy, yaml, serial, pymavlink and orjson through PYTHONPATH (links to
 those packages only: the simulator must stay out of reach)."""
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ DEPLOY = ROOT / "deploy"
 UNIT = DEPLOY / "cotrack.service"
 FLIGHT_COMMANDS = {"run", "probe", "config", "keygen"}
 SIM_COMMANDS = {"sim", "bench", "emulate", "benchmark", "scenario", "plot"}
-DEPS = ("numpy", "numpy.libs", "scipy", "scipy.libs", "yaml", "_yaml", "serial", "pymavlink", "lxml", "fastcrc")
+DEPS = ("numpy", "numpy.libs", "scipy", "scipy.libs", "yaml", "_yaml", "serial", "pymavlink", "lxml", "fastcrc",
+        "orjson")
 
 
 def _analyze(*args: str) -> subprocess.CompletedProcess[str]:

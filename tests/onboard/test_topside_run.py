@@ -3,17 +3,19 @@ and a modem, no array, no controller; ``vehicle/onboard/service.py``). On the st
 modem and GPS emulators (ptys): the node navigates on GPS, broadcasts its position in its
 slot (the frames a teammate's modem hears on the same channel are authenticated topside
 packets at that position), says how it goes in its own status line, has no mission state to
-persist, stops cleanly on SIGTERM, and its loop does not spin while it stops."""
+persist, stops cleanly on SIGTERM, its loop does not spin while it stops, and the run replays
+to the same decisions (``cotrack replay``)."""
 
 from __future__ import annotations
 
 import json
 import math
 import signal
+import subprocess
 from pathlib import Path
 
 import serial
-from proc import running, start, stop, wait_for
+from proc import COTRACK, running, start, stop, wait_for
 
 from vehicle.comms import state_packet as sp
 from vehicle.comms.auth import PacketAuth
@@ -89,3 +91,7 @@ def test_a_topside_node_runs_broadcasts_its_gps_position_and_stops_cleanly(tmp_p
         assert auth.check_tag(payload, tag, pkt.sender_id, pkt.stamp_utc_s) == "ok"
         assert pkt.sender_id == TOPSIDE_ID and pkt.flags & sp.FLAG_TOPSIDE and pkt.flags & sp.FLAG_AT_SURFACE
         assert math.hypot(pkt.north_m - north_m, pkt.east_m - east_m) < 15.0
+    res = subprocess.run([COTRACK, "replay", str(run), "--out", str(tmp_path / "replay")], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert json.loads((tmp_path / "replay" / "replay.json").read_text())["same_decisions"]
