@@ -127,7 +127,11 @@ def test_a_vehicle_killed_on_the_bench_restarts_and_resumes(tmp_path: Path) -> N
 @pytest.mark.slow
 @pytest.mark.skipif(not os.environ.get("COTRACK_SLOW"), reason="the whole mission on the bench: COTRACK_SLOW=1")
 def test_the_whole_claytor_lake_on_the_bench_at_pace_20_passes_the_core_acceptance(tmp_path: Path) -> None:
-    configs, args = _bench(tmp_path, 20.0, "--duration", "1800")
+    """Pace 20 needs about a quarter of a core per vehicle and as much for the bench; on a machine
+    short of that the vehicles run behind the clock (run.json ``loop.max_lag_s``, said in the
+    failure) and their devices' times look that far ahead. ``COTRACK_BENCH_PACE`` sets another pace."""
+    pace = float(os.environ.get("COTRACK_BENCH_PACE", "20"))
+    configs, args = _bench(tmp_path, pace, "--duration", "1800")
     out = Path(json.loads((tmp_path / "dev" / "bench.json").read_text())["out_dir"])
     bench = start(args, tmp_path / "bench.out")
     try:
@@ -143,7 +147,9 @@ def test_the_whole_claytor_lake_on_the_bench_at_pace_20_passes_the_core_acceptan
     plan = json.loads((tmp_path / "dev" / "bench.json").read_text())
     m = score(out, plan["world_utc_offset_s"])
     print(json.dumps(m, indent=1))
-    assert acceptance(m) == []
+    lag = {r.name: json.loads((r / "run.json").read_text())["loop"]["max_lag_s"] for r in (out / "v1", out / "v2")}
+    lag["bench"] = plan["loop"]["max_lag_s"]
+    assert acceptance(m) == [], f"at pace {pace:g}, the most each loop ran behind the clock: {lag} s"
 
 
 @needs_nav
