@@ -15,7 +15,9 @@
   in a packet: the control law runs on that estimate, which brings the vehicle to the
   circle; its first own bearing starts its tracker (``track``). With no resolved teammate
   estimate for ``join_stale_s`` it searches again.
-* **track**: the control law on the own (fused) estimate.
+* **track**: the control law on the own (fused) estimate. With no usable own bearing for
+  ``tracker.lost_after_s`` the track is lost: the estimate is dropped and the vehicle joins a
+  teammate's resolved track if one arrives, else searches again.
 * **done**: the vehicle stops and surfaces.
 
 Also the depth schedule: periodic surfacing for GPS fixes, and surfacing when the
@@ -144,8 +146,10 @@ class Mission:
             if self.phase != "track":
                 self.phase, self.reason = "track", "first_usable_bearing"
                 self.track_start_s = t_s
-        elif self.phase in ("transit", "search") and teammate_track:
+        elif self.phase in ("transit", "search", "track") and teammate_track:
             self.phase, self.reason = "join", "teammate_track"
+        elif self.phase == "track":  # the tracker dropped a lost track (no own bearing for lost_after_s)
+            self.phase, self.reason = "search", "track_lost"
         elif self.phase == "join" and (self.last_teammate_track_s is None
                                        or t_s - self.last_teammate_track_s > c.join_stale_s):
             self.phase, self.reason = "search", "teammate_track_stale"

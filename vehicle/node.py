@@ -177,6 +177,18 @@ class VehicleNode:
         return estimates
 
     # ------------------------------------------------------------------ control
+    def _check_lost(self, now: float) -> None:
+        """Tracking with no usable own bearing for ``tracker.lost_after_s`` while the array runs
+        (a dead array is the failsafes' business): the source has left the picture the estimate
+        holds. Dropping it sends the mission to join or search (``vehicle.mission``)."""
+        lost_s = self.cfg.tracker.lost_after_s
+        last = self.tracker.last_bearing_t_s
+        if (lost_s <= 0.0 or self.mission.phase != "track" or not self.tracker.started or last is None
+                or now - last <= lost_s or "array_stale" in self.failsafe.active):
+            return
+        self.tracker.drop()
+        self.bus.publish(T.SIDE_RESOLVED, T.SideResolved(now, 0, "lost", 0.0))
+
     def control_step(self) -> None:
         now = self.bus.clock.now_s()
         nav = self.bus.latest(T.NAV)
@@ -184,6 +196,7 @@ class VehicleNode:
         if dn or de:  # a resurfacing corrected the drift: what was placed from the drifted positions moves
             self.pilot.reframe(now, dn, de)
         estimates = self._absorb_packets(now)
+        self._check_lost(now)
         if self.tracker.started and estimates:
             self.tracker.predict(now)
             out = self.tracker.fuse(estimates)

@@ -96,3 +96,16 @@ def test_transit_max_and_a_stale_join() -> None:
     m.update(171.0, True, False, 61.0, 0.0)
     assert (m.phase, m.reason) == ("search", "teammate_track_stale")
     assert m.update(175.0, True, False, 5000.0, 0.0) and (m.phase, m.reason) == ("done", "left_operating_region")
+
+
+def test_a_lost_track_searches_again_or_joins_a_teammate() -> None:
+    """The tracker drops a track with no own bearing for ``tracker.lost_after_s`` (the node's
+    ``_check_lost``): tracking with no estimate, the mission searches; with a teammate's
+    resolved track it joins (measured: a moving source left two vehicles circling an empty
+    spot for 1400 s)."""
+    m = Mission(MissionConfig(), [1, 2], 1)
+    m.update(0.0, True, False, 0.0, 0.0)
+    assert m.update(10.0, True, True, 0.0, 0.0) and m.phase == "track"
+    assert m.update(20.0, True, False, 0.0, 0.0) and (m.phase, m.reason) == ("search", "track_lost")
+    assert m.update(30.0, True, True, 0.0, 0.0) and m.phase == "track"
+    assert m.update(40.0, True, False, 0.0, 0.0, True) and (m.phase, m.reason) == ("join", "teammate_track")

@@ -299,3 +299,12 @@ def test_the_growth_of_the_own_navigation_variance_widens_the_source() -> None:
     off.nav_var_m2 = 9.0
     off._add_nav_variance(5.0)
     assert off.best().P == [[4.0, 0.0], [0.0, 4.0]]  # type: ignore[union-attr]
+
+
+def test_drop_forgets_the_track_and_the_next_bearing_starts_afresh() -> None:
+    tr = _resolved((0.0, 100.0), 4.0)
+    tr.memory.append(StoredBearing(0.1, 1.0, 0.0, 0.0, 0.0))
+    tr.drop()
+    assert not tr.started and tr.resolved_side == 0 and not tr.memory and tr.last_bearing_t_s is None
+    tr.start(5.0, 0.2, 0.0, 0.0, 0.0)
+    assert tr.started and len(tr.hypotheses) == 2 and tr.last_bearing_t_s == 5.0

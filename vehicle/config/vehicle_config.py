@@ -99,6 +99,10 @@ class TrackerConfig:
     resolve_llr: float = param(12.0, lo=0.5, hi=1000.0,
                                help="log-likelihood ratio that resolves the port/starboard ambiguity")
     llr_cap: float = param(40.0, lo=1.0, hi=1e6, help="bound on the mirror log-likelihood ratio (allows reversal)")
+    lost_after_s: float = param(600.0, unit="s", lo=0.0, hi=86400.0,
+                                help="tracking with no usable own bearing for this long (the array running), "
+                                     "the track is lost: the estimate is dropped and the vehicle searches or "
+                                     "joins (0: never)")
     converged_max_std_m: float = param(10.0, unit="m", lo=0.0, hi=1000.0,
                                        help="the two mirror hypotheses within one sigma of each other, each with a "
                                             "position std below this, resolve the side as 'converged' (0: never)")

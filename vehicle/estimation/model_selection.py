@@ -125,6 +125,15 @@ class ModelSelectingTracker:
         for tr in self.trackers.values():
             tr.start(t_s, h, q_n, q_e, psi, range_m, g_measured)
 
+    @property
+    def last_bearing_t_s(self) -> float | None:
+        return self.active.last_bearing_t_s
+
+    def drop(self) -> None:
+        for tr in self.trackers.values():
+            tr.drop()
+        self.score, self.active_name, self._t_score = 0.0, "random_walk", None
+
     def shift_frame(self, d_north_m: float, d_east_m: float) -> None:
         for tr in self.trackers.values():
             tr.shift_frame(d_north_m, d_east_m)

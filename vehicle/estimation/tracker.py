@@ -111,6 +111,14 @@ class MirrorTracker:
     def model_name(self) -> str:
         return self.source.name
 
+    def drop(self) -> None:
+        """Forget the track (lost: no own bearing for ``lost_after_s``); the next usable bearing starts afresh."""
+        self.hypotheses = []
+        self.memory.clear()
+        self.resolved_side = 0
+        self.resolved_how = ""
+        self.last_bearing_t_s = None
+
     def best(self) -> Hypothesis | None:
         """The resolved side's hypothesis, or the more likely one while unresolved."""
         if not self.hypotheses:
