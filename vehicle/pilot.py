@@ -191,7 +191,7 @@ class Pilot:
         if planned is not None and phase in ("track", "join") and team:
             paths = planned(now, team, sample_times(cfg.control))
         if team:
-            safe, _changed = filter_commands(cfg.control, belief, team, law_cmds, [0], cur, paths)
+            safe, _changed = filter_commands(cfg.control, belief, team, law_cmds, [0], cur, paths, not heard)
             self._count("safety_overrides", 1 if safe[0] != law_cmds[0] else 0)
             for k in which[1:]:  # a teammate: its law and its filter on its own estimate, where known
                 mate_belief = self._mate_belief(ids[k], now) or belief

@@ -191,7 +191,7 @@ def test_opening_from_inside_the_standoff_every_vehicle_turns_the_teams_way() ->
     turns = []
     for east in (-25.0, -8.0, 8.0, 25.0):
         me = Member(1, (-110.0, east, 0.0, 1.2, 0.0), 1.0)
-        cmds, changed = filter_commands(CFG, belief, [me], [(1.2, 0.0)], [0])
+        cmds, changed = filter_commands(CFG, belief, [me], [(1.2, 0.0)], [0], blind=True)
         assert changed == 1 and cmds[0][0] == CFG.speed_min_mps
         turns.append(cmds[0][1])
     assert all(w < 0.0 for w in turns), turns

@@ -38,9 +38,10 @@ A vehicle already inside its hard standoff radius cannot be sure it is outside: 
 to ``v_min`` and turns away, whatever the law asked for: the command nearest the law's
 among those that do not close the range while turning a quarter and open it at
 ``standoff_open_mps`` after (until the hard radius), so that an unknown current or a
-drifting estimate does not carry it in; if none does, the one that opens it most. Where it
-can (within ``OPEN_SIDE_TOLERANCE_M`` when nothing keeps every margin) it turns the team's
-way, leaving the source on the side the team circles it: a team launched abreast near the
+drifting estimate does not carry it in; if none does, the one that opens it most. While
+some teammate has not been heard from (``blind``), it turns the team's way where it can
+(within ``OPEN_SIDE_TOLERANCE_M`` of standoff margin when nothing keeps every margin),
+leaving the source on the side the team circles it: a team launched abreast near the
 source, before its vehicles have heard from each other, turns together and keeps its
 spacing.
 """
@@ -194,12 +195,14 @@ def sample_times(cfg: ControlConfig) -> list[float]:
 
 def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[Member],
                     nominal: list[CommandPair], which: list[int], current: tuple[float, float] = (0.0, 0.0),
-                    paths: dict[int, list[tuple[float, float]]] | None = None) -> tuple[list[CommandPair], int]:
+                    paths: dict[int, list[tuple[float, float]]] | None = None,
+                    blind: bool = False) -> tuple[list[CommandPair], int]:
     """The commands of ``team`` with those of the members ``which`` made safe (see the module);
     every copy's std grows over the horizon at its ``copy_growth_mps``. ``paths``: a member's
     planned positions at ``sample_times`` where its law has a plan (the receding horizon),
-    used for it instead of the arc of its command. Returns the commands and how many of
-    ``which`` were changed."""
+    used for it instead of the arc of its command. ``blind``: some teammate has not been
+    heard from yet (no copy to keep clear of): opening from inside the standoff then turns
+    the team's way. Returns the commands and how many of ``which`` were changed."""
     times = sample_times(cfg)
     H = times[-1]
     cn, ce = current
@@ -270,11 +273,13 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # hard turn that carries the vehicle into another (a copy it may not even have yet)
         rates = [w0, 0.0, *(f * wmax for f in TURN_FRACTIONS), *(-f * wmax for f in TURN_FRACTIONS)]
         prefer = _preferred_turn(m, [team[j] for j in mt]) if clear < 0.0 else 1.0
-        # opening from inside the standoff, every vehicle turns the team's way where it can (the
-        # way that leaves the source on the side the team circles it): a team launched abreast
-        # and close then turns together and keeps its spacing; left to each vehicle's nominal,
-        # neighbours turned into each other (family seed 29: 0.6 m)
-        open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now else 0.0
+        # opening from inside the standoff before every teammate has been heard from, every
+        # vehicle turns the team's way where it can (the way that leaves the source on the side
+        # the team circles it): a team launched abreast and close then turns together and keeps
+        # its spacing; left to each vehicle's nominal, neighbours that had no copies of each other
+        # turned into each other (family seed 29: 0.6 m). Once the copies exist, the clearance
+        # decides (with the team's way forced, claytor-lake and triad at half loss came to 1.3 m)
+        open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now and blind else 0.0
         best_ok: tuple[float, CommandPair] | None = None
         best_bare: tuple[float, CommandPair] | None = None
         best_any: tuple[float, CommandPair] = (-math.inf, (v0, w0))
