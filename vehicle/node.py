@@ -174,7 +174,14 @@ class VehicleNode:
                 # stamped: the tracker time-aligns it with its source model (fusion.align)
                 estimates.append(TeammateEstimate(j, x, [[vn, cne], [cne, ve]],
                                                   bool(p.flags & sp.FLAG_SIDE_RESOLVED), rx.stamp_s))
-        return estimates
+        # one estimate per teammate, its newest: packets queued while this process was down (or a
+        # burst) are the same teammate's belief, and fusing each would count it several times
+        newest: dict[int, TeammateEstimate] = {}
+        for est in estimates:
+            old = newest.get(est.sender)
+            if old is None or (est.stamp_s or 0.0) >= (old.stamp_s or 0.0):
+                newest[est.sender] = est
+        return list(newest.values())
 
     # ------------------------------------------------------------------ control
     def _check_lost(self, now: float) -> None:

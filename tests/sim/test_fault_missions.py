@@ -206,9 +206,11 @@ def test_a_killed_process_restarts_and_resumes_the_mission(tmp_path: Path) -> No
     assert resumed and resumed[0][0] == pytest.approx(760.0) and resumed[0][1]["phase"] == "track"
     assert all(d["phase"] == "track" or d["reason"] == "max_duration" for t, d in phases if t >= 760)  # no transit
     est = [(r.t_s, r.data) for r in m.records("v1", "source_estimate")]
-    before = [d for t, d in est if t < 700][-1]
+    saved = [d for t, d in est if t <= 680.0][-1]  # the state the restart resumed from
     after = next(d for t, d in est if t >= 760)
-    assert math.hypot(after["north_m"] - before["north_m"], after["east_m"] - before["east_m"]) < 5.0
+    assert after["updates"] > saved["updates"]  # the same track went on: not a fresh start from one bearing
+    # within the teammates' disagreement: the first step after 60 s down fuses the teammate's estimate
+    assert math.hypot(after["north_m"] - saved["north_m"], after["east_m"] - saved["east_m"]) < 15.0
     src = [r.data for r in m.records("world", "source_truth") if r.t_s > 1000]
     late = [d for t, d in est if t > 1000]
     err = [min(math.hypot(e["north_m"] - s["north_m"], e["east_m"] - s["east_m"]) for s in src[-5:]) for e in late]

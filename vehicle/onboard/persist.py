@@ -112,6 +112,11 @@ def _apply(obj: Any, state: dict[str, Any]) -> None:
             setattr(obj, k, new)
 
 
+def _surfacing_state(ns: Any) -> dict[str, Any]:
+    """The navigation surfacing's state, its start at the surface included (it is the mission's)."""
+    return {k: d for k, v in vars(ns).items() if k != "cfg" and (d := _value(v)) is not _NOT}
+
+
 def _nav_state(nav: Navigator) -> dict[str, Any]:
     """The navigation filter's state and covariance, and the dead-reckoning history ranges are placed through."""
     ekf = {"x": nav.ekf.x.tolist(), "P": nav.ekf.P.tolist()} if nav.ekf is not None else None
@@ -176,7 +181,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
     return {
         "version": VERSION, "vehicle_id": node.cfg.id, "mission_id": mission_id(node.cfg),
         "t_s": now, "utc_s": utc, "mission_start_utc_s": utc - now,
-        "mission": _plain(node.mission),
+        "mission": {**_plain(node.mission), "nav_surfacing": _surfacing_state(node.mission.nav_surfacing)},
         "nav": _nav_state(node.nav),
         "tracker": _tracker_state(tr),
         "observer": {"copies": [{"vehicle_id": c.vehicle_id, "state": list(c.state), "t_s": c.t_s,
@@ -194,6 +199,10 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
 def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     """Put ``state`` (from :func:`snapshot`) into ``node``, freshly built at ``state['t_s']`` or later."""
     _apply(node.mission, state.get("mission", {}))
+    ns = node.mission.nav_surfacing
+    for k, v in state.get("mission", {}).get("nav_surfacing", {}).items():
+        if k != "cfg" and hasattr(ns, k) and (new := _restored(getattr(ns, k), v)) is not _NOT:
+            setattr(ns, k, new)  # start_s too (a name the process's own start_s keeps out of _plain)
     _restore_nav(node.nav, state.get("nav", {}))
     trs = state.get("tracker", {})
     _restore_tracker(node.tracker, trs)
