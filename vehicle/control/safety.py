@@ -49,7 +49,7 @@ spacing.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from vehicle.config.control_config import ControlConfig
 from vehicle.control.interface import CommandPair, Member, SourceBelief
@@ -120,6 +120,14 @@ class _Context:
     paths: list[list[tuple[float, float]]]  # nominal path of every member
     centres: list[list[tuple[float, float]]]  # path of every place the source may be
     radii: list[list[float]]  # hard radius of every place, per member
+    # grown clearance of a pair (i, j) at every sample time: the same for every candidate of i
+    clearance: dict[tuple[int, int], list[float]] = field(default_factory=dict)
+
+
+def _grown_clearance_m(cfg: ControlConfig, mi: Member, mj: Member, t: float) -> float:
+    """The clearance a pair needs ``t`` ahead: the bare one plus sigmas of their relative std."""
+    si, sj = mi.clearance_std_m(t), mj.clearance_std_m(t)
+    return cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(si * si + sj * sj)
 
 
 def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, float]], team: list[Member],
@@ -156,9 +164,10 @@ def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, 
         if t_now_inside is not None:
             d0 = t_now_inside.get(j)
         D_bare = cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(nav2 + mj.pos_std_m * mj.pos_std_m)
-        for t, (pn, pe), (on, oe) in zip(ctx.times, path, ctx.paths[j]):
-            si, sj = mi.clearance_std_m(t), mj.clearance_std_m(t)
-            D = cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(si * si + sj * sj)
+        grown = ctx.clearance.get((i, j))
+        if grown is None:
+            grown = ctx.clearance[(i, j)] = [_grown_clearance_m(cfg, mi, mj, t) for t in ctx.times]
+        for D, (pn, pe), (on, oe) in zip(grown, path, ctx.paths[j]):
             Db = D_bare
             if d0 is not None:  # already nearer than the grown clearance: do not close further
                 D = min(D, d0 - CLOSING_TOLERANCE_M)
