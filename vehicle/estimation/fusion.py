@@ -178,8 +178,13 @@ def mean(x: list[float], P: list[list[float]], ys: list[list[float]]) -> Fused:
 
 def distance(x: list[float], P: list[list[float]], est: TeammateEstimate) -> float:
     """Mahalanobis distance between the positions of an own estimate and a teammate's (the gate)."""
-    d = [est.x[0] - x[0], est.x[1] - x[1]]
-    S = [[P[0][0] + est.P[0][0], P[0][1] + est.P[0][1]], [P[1][0] + est.P[1][0], P[1][1] + est.P[1][1]]]
+    return position_distance(x, P, est.x, est.P)
+
+
+def position_distance(xa: list[float], Pa: list[list[float]], xb: list[float], Pb: list[list[float]]) -> float:
+    """Mahalanobis distance between two position estimates, under the sum of their covariances."""
+    d = [xb[0] - xa[0], xb[1] - xa[1]]
+    S = [[Pa[0][0] + Pb[0][0], Pa[0][1] + Pb[0][1]], [Pa[1][0] + Pb[1][0], Pa[1][1] + Pb[1][1]]]
     L = sm.cholesky(sm.repair_spd(S))
     if L is None:
         return math.inf

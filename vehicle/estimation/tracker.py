@@ -349,12 +349,7 @@ class MirrorTracker:
         lim = self.cfg.converged_max_std_m
         if lim <= 0.0 or not all(h.P[0][0] + h.P[1][1] <= lim * lim for h in (a, b)):
             return False
-        dn, de = a.x[0] - b.x[0], a.x[1] - b.x[1]
-        s_nn, s_ne, s_ee = a.P[0][0] + b.P[0][0], a.P[0][1] + b.P[0][1], a.P[1][1] + b.P[1][1]
-        det = s_nn * s_ee - s_ne * s_ne
-        if not det > 0.0:
-            return False
-        return (s_ee * dn * dn - 2.0 * s_ne * dn * de + s_nn * de * de) / det <= 1.0
+        return fu.position_distance(a.x, a.P, b.x, b.P) <= 1.0
 
     def _keep(self, hyp: Hypothesis, how: str) -> None:
         """Report ``hyp``'s side from now on (the mirror stays as a shadow hypothesis)."""
