@@ -42,7 +42,8 @@ from vehicle.observer import Copy
 
 VERSION = 1
 _SKIP = {"bus", "cfg", "datum", "noise", "source", "settings", "dyn", "hypotheses", "memory", "copies",
-         "stop_action", "start_s", "last_out", "abort", "hold_heading_rad", "ekf", "history", "active"}
+         "stop_action", "last_out", "abort", "hold_heading_rad", "ekf", "history", "active"}
+_FAILSAFE_SKIP = frozenset({"start_s"})  # the failsafes' process start belongs to one process
 # (a stop request and the process start belong to one process; the rest are restored explicitly)
 
 
@@ -76,10 +77,10 @@ def _value(v: Any, depth: int = 0) -> Any:
     return _NOT
 
 
-def _plain(obj: Any) -> dict[str, Any]:
+def _plain(obj: Any, skip: frozenset[str] = frozenset()) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in vars(obj).items():
-        if k in _SKIP or k.startswith("_") or callable(v):
+        if k in _SKIP or k in skip or k.startswith("_") or callable(v):
             continue
         data = _value(v)
         if data is not _NOT:
@@ -103,18 +104,13 @@ def _restored(cur: Any, v: Any) -> Any:
     return _NOT
 
 
-def _apply(obj: Any, state: dict[str, Any]) -> None:
+def _apply(obj: Any, state: dict[str, Any], skip: frozenset[str] = frozenset()) -> None:
     for k, v in state.items():
-        if k in _SKIP or not hasattr(obj, k):
+        if k in _SKIP or k in skip or not hasattr(obj, k):
             continue
         new = _restored(getattr(obj, k), v)
         if new is not _NOT:
             setattr(obj, k, new)
-
-
-def _surfacing_state(ns: Any) -> dict[str, Any]:
-    """The navigation surfacing's state, its start at the surface included (it is the mission's)."""
-    return {k: d for k, v in vars(ns).items() if k != "cfg" and (d := _value(v)) is not _NOT}
 
 
 def _nav_state(nav: Navigator) -> dict[str, Any]:
@@ -181,7 +177,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
     return {
         "version": VERSION, "vehicle_id": node.cfg.id, "mission_id": mission_id(node.cfg),
         "t_s": now, "utc_s": utc, "mission_start_utc_s": utc - now,
-        "mission": {**_plain(node.mission), "nav_surfacing": _surfacing_state(node.mission.nav_surfacing)},
+        "mission": {**_plain(node.mission), "nav_surfacing": _plain(node.mission.nav_surfacing)},
         "nav": _nav_state(node.nav),
         "tracker": _tracker_state(tr),
         "observer": {"copies": [{"vehicle_id": c.vehicle_id, "state": list(c.state), "t_s": c.t_s,
@@ -189,7 +185,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
                                 for c in ob.copies.values()], **_plain(ob)},
         "node": {"teammate_tracking": {str(k): v for k, v in node.teammate_tracking.items()},
                  "fusion_events": node.fusion_events},
-        "failsafe": {**_plain(fs), "abort": dataclasses.asdict(fs.abort) if fs.abort else None,
+        "failsafe": {**_plain(fs, _FAILSAFE_SKIP), "abort": dataclasses.asdict(fs.abort) if fs.abort else None,
                      "active": {k: dataclasses.asdict(c) for k, c in fs.active.items()},
                      "last_out": _value(dataclasses.asdict(fs.last_out)) if fs.last_out else None},
         "auth": {str(k): v for k, v in auth.last_stamp.items()} if auth is not None else {},
@@ -199,10 +195,7 @@ def snapshot(node: VehicleNode) -> dict[str, Any]:
 def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     """Put ``state`` (from :func:`snapshot`) into ``node``, freshly built at ``state['t_s']`` or later."""
     _apply(node.mission, state.get("mission", {}))
-    ns = node.mission.nav_surfacing
-    for k, v in state.get("mission", {}).get("nav_surfacing", {}).items():
-        if k != "cfg" and hasattr(ns, k) and (new := _restored(getattr(ns, k), v)) is not _NOT:
-            setattr(ns, k, new)  # start_s too (a name the process's own start_s keeps out of _plain)
+    _apply(node.mission.nav_surfacing, state.get("mission", {}).get("nav_surfacing", {}))
     _restore_nav(node.nav, state.get("nav", {}))
     trs = state.get("tracker", {})
     _restore_tracker(node.tracker, trs)
@@ -218,7 +211,7 @@ def restore(node: VehicleNode, state: dict[str, Any]) -> None:
     node.teammate_tracking = {int(k): bool(v) for k, v in ns.get("teammate_tracking", {}).items()}
     node.fusion_events = int(ns.get("fusion_events", 0))
     fss = state.get("failsafe", {})
-    _apply(node.failsafe, fss)
+    _apply(node.failsafe, fss, _FAILSAFE_SKIP)
     node.failsafe.active = {str(k): Condition(**c) for k, c in fss.get("active", {}).items()}
     if fss.get("abort"):
         node.failsafe.abort = T.AbortRequest(**fss["abort"])
