@@ -19,6 +19,10 @@ A pair nearer than its grown clearance, now or at any time over the horizon, mus
 close further (to within ``CLOSING_TOLERANCE_M``) rather than break away at once: a team
 launched abreast 15 m apart, or a neighbour on a parallel course whose copy's std grows
 past its distance over the horizon, keeps its course, and a closing one turns or slows.
+The tolerance never takes the pair below the clearance it needs now (the grown one at the
+present std; the bare one for the fallback), and a pair already below that must not close
+at all: granted afresh at every control period, the tolerance alone let a pair close by
+it period after period, through the bare clearance (family seeds 3003, 3018: 2.8, 4.8 m).
 
 **The filter** (:func:`filter_commands`) checks each command ``safety_horizon_s`` ahead:
 the vehicle on the arc of its command, every teammate on the arc of the command predicted
@@ -167,11 +171,18 @@ def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, 
         grown = ctx.clearance.get((i, j))
         if grown is None:
             grown = ctx.clearance[(i, j)] = [_grown_clearance_m(cfg, mi, mj, t) for t in ctx.times]
+        lim = lim_b = math.inf
+        if d0 is not None:  # already nearer than the grown clearance: do not close further
+            # (by CLOSING_TOLERANCE_M at most, and not at all below the clearance needed now: the
+            # tolerance alone let a pair close by it at every control period, down to 9.9 m)
+            lim = max(d0 - CLOSING_TOLERANCE_M, min(d0, grown[0]))
+            lim_b = max(d0 - CLOSING_TOLERANCE_M, min(d0, D_bare))
         for D, (pn, pe), (on, oe) in zip(grown, path, ctx.paths[j]):
             Db = D_bare
-            if d0 is not None:  # already nearer than the grown clearance: do not close further
-                D = min(D, d0 - CLOSING_TOLERANCE_M)
-                Db = min(Db, d0 - CLOSING_TOLERANCE_M)
+            if D > lim:
+                D = lim
+            if Db > lim_b:
+                Db = lim_b
             d = math.hypot(pn - on, pe - oe)
             if d - D < clear:
                 clear = d - D
