@@ -11,6 +11,7 @@ import pytest
 from vehicle.config.control_config import ControlConfig
 from vehicle.control.interface import Member, SourceBelief
 from vehicle.control.safety import (
+    CLOSING_TOLERANCE_M,
     arc,
     circle_radius_m,
     filter_commands,
@@ -141,6 +142,28 @@ def test_a_team_launched_abreast_inside_the_grown_clearance_holds_its_course() -
     closing = Member(2, (0.0, 15.0, -0.4, 1.2, 0.0), 3.0, 3.0, 0.15)
     cmds, changed = filter_commands(CFG, None, [me, closing], [(1.2, 0.0), (1.2, 0.0)], [0])
     assert changed == 1 and cmds[0][1] < 0.0
+
+
+def test_not_closing_is_no_ratchet_through_the_clearance() -> None:
+    """Two vehicles 16 m apart on courses converging by 1.6 deg (closing 0.8 m over the 24 s
+    horizon: within the "not closing" tolerance), each filtering on a fresh copy of the other,
+    in closed loop for 400 s: the tolerance never takes the pair below the clearance. Granted
+    afresh at every control period it let the pair close by it period after period (family
+    seeds 3003 and 3018 came to 2.8 and 4.8 m; here 2.6 m)."""
+    dyn = Dynamics()
+    a = (0.0, 0.0, math.radians(0.8), 1.2, 0.0)
+    b = (0.0, 16.0, math.radians(-0.8), 1.2, 0.0)
+    bare = required_clearance_m(CFG, 1.0, 1.0)
+    closest = math.inf
+    for _ in range(400):
+        ta = [Member(1, a, 1.0), Member(2, b, 1.0, 1.0, 0.0)]
+        tb = [Member(2, b, 1.0), Member(1, a, 1.0, 1.0, 0.0)]
+        ca, _ = filter_commands(CFG, None, ta, [(1.2, 0.0), (1.2, 0.0)], [0])
+        cb, _ = filter_commands(CFG, None, tb, [(1.2, 0.0), (1.2, 0.0)], [0])
+        a = propagate(a, *ca[0], 1.0, dyn)
+        b = propagate(b, *cb[0], 1.0, dyn)
+        closest = min(closest, math.hypot(a[0] - b[0], a[1] - b[1]))
+    assert closest >= bare - 0.5 * CLOSING_TOLERANCE_M, closest
 
 
 def test_a_parallel_neighbour_with_a_growing_copy_std_is_no_conflict() -> None:
