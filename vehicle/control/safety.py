@@ -121,9 +121,9 @@ def arc(n: float, e: float, psi: float, v: float, w: float, times: list[float], 
 @dataclass
 class _Context:
     times: list[float]
-    paths: list[list[tuple[float, float]]]  # nominal path of every member
+    paths: dict[int, list[tuple[float, float]]]  # nominal path of every member that can come near
     centres: list[list[tuple[float, float]]]  # path of every place the source may be
-    radii: list[list[float]]  # hard radius of every place, per member
+    radii: list[dict[int, float]]  # hard radius of every place, per filtered member
     # grown clearance of a pair (i, j) at every sample time: the same for every candidate of i
     clearance: dict[tuple[int, int], list[float]] = field(default_factory=dict)
 
@@ -234,8 +234,9 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
     w_src = math.hypot(wn, we)
     # what can come near whom within the horizon (cheap bounds first: most steps end here)
     reach = [vmax + math.hypot(cn, ce) + 1e-6 for _ in team]
-    radii = [[hard_radius_m(cfg, source, m, pc, pn, pe) if grow and source is not None else cfg.standoff_m
-              for m in team] for pn, pe, pc, grow in places]
+    # (only what the filtered members need: the cost stays O(N) per filtered member)
+    radii = [{i: hard_radius_m(cfg, source, team[i], pc, pn, pe) if grow and source is not None else cfg.standoff_m
+              for i in which} for pn, pe, pc, grow in places]
     near_places: dict[int, list[int]] = {}
     near_mates: dict[int, list[int]] = {}
     for i in which:
@@ -254,8 +255,10 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
     if not any(near_places[i] or near_mates[i] for i in which):
         return out, 0
     planned = paths or {}
-    nominal_paths = [planned[k] if k in planned else arc(m.state[0], m.state[1], m.state[2], v, w, times, cn, ce)
-                     for k, (m, (v, w)) in enumerate(zip(team, nominal))]
+    needed = sorted({k for i in which if near_places[i] or near_mates[i] for k in (i, *near_mates[i])})
+    nominal_paths = {k: planned[k] if k in planned else arc(team[k].state[0], team[k].state[1], team[k].state[2],
+                                                             nominal[k][0], nominal[k][1], times, cn, ce)
+                     for k in needed}
     centres = [[(pn + wn * t, pe + we * t) for t in times] for pn, pe, _pc, _g in places]
     ctx = _Context(times, nominal_paths, centres, radii)
     changed = 0
