@@ -56,7 +56,11 @@ class Row:
 
 
 def rerun_command(t: Task) -> str:
-    parts = ["cotrack", "sim", t.scenario, "--seed", str(t.seed), "--comms", t.comms]
+    # the study's runs read the navigation and drive the vehicles at topic level (run_scenario's
+    # defaults); cotrack sim's defaults are wire and mavlink, another mission (seed 3018: 21.7 m
+    # clearance on the command line against 4.8 m in the study)
+    parts = ["cotrack", "sim", t.scenario, "--seed", str(t.seed), "--comms", t.comms, "--nav", "topic",
+             "--autopilot", "topic"]
     if t.fidelity != "bearing":
         parts += ["--fidelity", t.fidelity]
     for k, v in t.overrides:

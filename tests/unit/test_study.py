@@ -24,7 +24,8 @@ def test_grid_times_seeds_and_the_rerun_command() -> None:
                                            for a in ("gradient", "rhc") for b in (0.1, 0.5)}
     t = tasks[-1]
     cmd = rerun_command(t)
-    assert cmd == "cotrack sim family:random --seed 12 --comms fast --set vehicle.control.law=rhc --set comms.loss=0.5"
+    assert cmd == ("cotrack sim family:random --seed 12 --comms fast --nav topic --autopilot topic "
+                   "--set vehicle.control.law=rhc --set comms.loss=0.5")
     # the command names the same mission: rebuild it from the command's own pieces
     words = cmd.split()
     pairs = [parse_pair(words[i + 1]) for i, w in enumerate(words) if w == "--set"]
