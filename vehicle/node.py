@@ -148,6 +148,12 @@ class VehicleNode:
         if nav.source == "gps":
             flags |= sp.FLAG_AT_SURFACE
         stamp = clock.utc_s() - (clock.now_s() - nav.t_s)
+        sent = None
+        if best is not None:
+            sent = TeammateEstimate(self.cfg.id, [*src, *vel] if flags & sp.FLAG_VELOCITY_VALID else list(src),
+                                    [[cov[0], cov[1]], [cov[1], cov[2]]], bool(self.tracker.resolved_side), nav.t_s)
+        self.pilot.note_sent(clock.now_s(), (nav.north_m, nav.east_m, nav.heading_rad, nav.speed_mps,
+                                             nav.yaw_rate_rad_s), bool(flags & sp.FLAG_TRACKING), sent)
         self.link.send(sp.StatePacket(
             self.cfg.id, stamp, nav.north_m, nav.east_m, nav.heading_rad, nav.speed_mps, nav.yaw_rate_rad_s,
             src[0], src[1], vel[0], vel[1], cov, flags, nav.pos_std_m))

@@ -9,6 +9,17 @@ with the commands computed for them (paper eq. 6).
   (``vehicle.control.safety``): vehicle clearance against the copies and their growing
   uncertainty, and the standoff from the source's relative uncertainty.
 
+**What the team sees of this vehicle.** A teammate steers around its copy of this vehicle,
+not around the vehicle itself, and between packets the two part: a first bearing that turns
+the vehicle out of its transit, or bearings that move its estimate, are unknown to the team
+until its next packet arrives (family seed 3003: a teammate's copy 95 m off after two lost
+packets, the pair 2.8 m apart). So the pilot keeps a *self-copy*: its state as its last sent
+packet gave it, moved each control period with the command the teammates compute for it from
+that packet (its reported phase: the law on the estimate it sent, or its transit or search; then
+the safety filter), as the observer moves their copies. The commands predicted for the
+teammates (law and filter) see this vehicle where its self-copy is, with the copy's std: the
+teammate swerves from where it believes this vehicle to be, and this vehicle plans against that.
+
 **Frame shifts.** The source estimate and the copies are made in the vehicle's own
 navigation frame. When a resurfacing corrects the drift of the navigation solution by Delta
 (``Navigator.take_correction``: the fixes after a long dive, not the noise of continuous fixes
@@ -32,7 +43,7 @@ from vehicle.config.vehicle_config import VehicleConfig
 from vehicle.control.guidance import steer_to
 from vehicle.control.interface import CommandPair, ControlLaw, Member, SourceBelief
 from vehicle.control.safety import filter_commands, sample_times
-from vehicle.dynamics import State
+from vehicle.dynamics import State, propagate
 from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.model_selection import Tracker
 from vehicle.geometry import wrap_pi
@@ -82,10 +93,21 @@ class Pilot:
         self._jump_m = 0.0
         self._jump_t_s = -math.inf
         self._team_heard = False
+        self.self_copy: State | None = None  # this vehicle as the team's copies of it see it (module doc)
+        self.self_copy_t_s = -math.inf  # stamp of the last packet sent
+        self.sent_estimate: TeammateEstimate | None = None
+        self.sent_tracking = False
 
     def _count(self, key: str, n: int = 1) -> None:
         if n:
             self.counters[key] = self.counters.get(key, 0) + n
+
+    def note_sent(self, t_s: float, state: State, tracking: bool, estimate: TeammateEstimate | None) -> None:
+        """A state packet left (``vehicle.node``): the teammates' copies of this vehicle restart from it."""
+        self.self_copy = state
+        self.self_copy_t_s = t_s
+        self.sent_tracking = tracking
+        self.sent_estimate = estimate
 
     def range_hint_m(self, q_n: float, q_e: float) -> float | None:
         """Range guess for starting the tracker: the distance to the teammate estimate this
@@ -123,6 +145,9 @@ class Pilot:
         if self.tracker.started:
             self.tracker.shift_frame(d_n, d_e)
         self.observer.shift_frame(d_n, d_e)
+        if self.self_copy is not None:  # the teammates' copies of this vehicle drift with it, as its own of them
+            s = self.self_copy
+            self.self_copy = (s[0] + d_n, s[1] + d_e, s[2], s[3], s[4])
         e = self.join_estimate
         if e is not None:
             self.join_estimate = replace(e, x=[e.x[0] + d_n, e.x[1] + d_e, *e.x[2:]])
@@ -190,22 +215,66 @@ class Pilot:
         planned = getattr(self.law, "planned_paths", None)
         if planned is not None and phase in ("track", "join") and team:
             paths = planned(now, team, sample_times(cfg.control))
+        self_cmd: CommandPair | None = None
         if team:
-            safe, _changed = filter_commands(cfg.control, belief, team, law_cmds, [0], cur, paths, not heard)
-            self._count("safety_overrides", 1 if safe[0] != law_cmds[0] else 0)
+            # the teammates' commands as they compute them: around this vehicle's self-copy (the
+            # module doc; not with a receding-horizon plan, whose paths start at the own state)
+            view, view_cmds = team, list(law_cmds)
+            if paths is None and self.self_copy is not None:
+                view, self_cmd = self._self_copy_view(now, team, law_cmds, belief, cur, bool(resolved))
+                view_cmds[0] = self_cmd
+            predicted = list(law_cmds)
             for k in which[1:]:  # a teammate: its law and its filter on its own estimate, where known
                 mate_belief = self._mate_belief(ids[k], now) or belief
                 if mate_belief is not belief:
                     predict = getattr(self.law, "command_of", None)
                     if predict is not None:
-                        law_cmds[k] = predict(now, mate_belief, team, k)
-                safe[k] = filter_commands(cfg.control, mate_belief, team, law_cmds, [k], cur, paths)[0][k]
+                        view_cmds[k] = predict(now, mate_belief, view, k)
+                predicted[k] = filter_commands(cfg.control, mate_belief, view, view_cmds, [k], cur, paths)[0][k]
+                view_cmds[k] = predicted[k]
+            # the own command is made safe against what the copies will fly
+            safe, _changed = filter_commands(cfg.control, belief, team, predicted, [0], cur, paths, not heard)
+            self._count("safety_overrides", 1 if safe[0] != law_cmds[0] else 0)
             cmds = dict(zip(ids, safe))
         own_cmd = cmds.get(cfg.id, (0.0, 0.0)) if phase not in ("wait", "done") else (0.0, 0.0)
         self.last_cmd = own_cmd
         cmd = T.Command(now, own_cmd[0], own_cmd[1], self.mission.depth_m(now), phase)
         self.bus.publish(T.COMMAND, self.command_filter(cmd) if self.command_filter is not None else cmd)
         self._advance_copies(now, cmds, cur)
+        if self.self_copy is not None:
+            v_s, w_s = self_cmd if self_cmd is not None else (self.self_copy[3], self.self_copy[4])
+            self.self_copy = propagate(self.self_copy, v_s, w_s, cfg.control.period_s, self.observer.dyn, *cur)
+
+    def _self_copy_view(self, now: float, team: list[Member], law_cmds: list[CommandPair],
+                        belief: SourceBelief | None, cur: tuple[float, float],
+                        teammate_track: bool) -> tuple[list[Member], CommandPair]:
+        """The team as the teammates see it (this vehicle at its self-copy, with the std their copies
+        of it have) and the command they compute for the self-copy (its reported phase; filtered)."""
+        oc = self.cfg.observer
+        assert self.self_copy is not None
+        age = max(0.0, now - self.self_copy_t_s)
+        me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + oc.copy_std_growth_mps * age,
+                    oc.copy_std_growth_mps)
+        view = [me, *team[1:]]
+        sent = self._sent_belief(now)
+        predict = getattr(self.law, "command_of", None)
+        if self.sent_tracking and sent is not None and predict is not None:
+            cmd = predict(now, sent, view, 0)
+        else:
+            cmd = self._mission_command(self.cfg.id, self.self_copy, now, teammate_track)
+        cmds = [cmd, *law_cmds[1:]]
+        if self.sent_tracking and (sent or belief) is not None:
+            cmd = filter_commands(self.cfg.control, sent or belief, view, cmds, [0], cur)[0][0]
+        return view, cmd
+
+    def _sent_belief(self, now: float) -> SourceBelief | None:
+        """The source estimate the last sent packet carried, moved to now by its velocity."""
+        e = self.sent_estimate
+        if e is None:
+            return None
+        vel = (e.x[2], e.x[3]) if len(e.x) >= 4 else (0.0, 0.0)
+        dt = max(0.0, now - self.self_copy_t_s)
+        return SourceBelief(e.x[0] + vel[0] * dt, e.x[1] + vel[1] * dt, _cov(e.P), vel[0], vel[1])
 
     def mode_reason(self) -> str:
         return str(getattr(self.law, "switch_reason", "") or "start")
@@ -236,8 +305,11 @@ class Pilot:
         """A teammate not flying the law (transit or search): its own mission, replayed here on
         its copy (every vehicle computes the whole team's transit heading and search legs from
         the config); otherwise (join) its reported speed and turn rate."""
-        copy = self.observer.copies[j]
-        n, e, psi, v, w = copy.state
+        return self._mission_command(j, self.observer.copies[j].state, now, teammate_track)
+
+    def _mission_command(self, j: int, state: State, now: float, teammate_track: bool) -> CommandPair:
+        """Vehicle j's transit or search command at ``state`` (its mission replayed here)."""
+        n, e, psi, v, w = state
         shadow = self.shadows.get(j)
         if shadow is None:
             shadow = self.shadows[j] = Mission(self.cfg.mission, list(self.cfg.team), j)
