@@ -20,13 +20,8 @@ ITEM_9 = ("array.dropout_prob=0.15,array.gap_prob=0.01,array.gap_datagrams=40,ar
           "array.duplicate_prob=0.05,array.crc_error_prob=0.05,array.garbage_prob=0.1")
 
 
-SEED_4 = pytest.mark.xfail(strict=True, reason=(
-    "issue 7 item 9 / issue 8, open: since the safety filter's clearance rules of issue 8 (control2's "
-    "first commits) seed 4 ends at 68 deg separation and 15.2 deg broadside (88.6 deg and 1.8 deg before)"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3, pytest.param(4, marks=SEED_4), 5])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_claytor_lake_survives_the_item_9_array_faults(seed: int, tmp_path: Path) -> None:
     sc = replace(load_scenario("claytor-lake"), seed=seed, faults=FaultPlan.from_overrides(ITEM_9))
     res = run_scenario(sc, tmp_path, fidelity="signal")

@@ -49,7 +49,7 @@ LOST = pytest.mark.xfail(strict=True, reason=(
 
 
 @pytest.mark.parametrize(("speed", "seed"),
-                         [pytest.param(0.16, 1, marks=LOST), (0.3, 1), pytest.param(0.3, 2, marks=LOST)])
+                         [pytest.param(0.16, 1, marks=LOST), (0.3, 1), (0.3, 2)])
 def test_the_constant_velocity_model_tracks_a_moving_source(speed: float, seed: int, tmp_path: Path) -> None:
     m, restarts, dims = _run(_scenario("claytor-lake", speed, seed, "constant_velocity"), tmp_path)
     assert restarts == 0
@@ -65,8 +65,7 @@ def test_the_random_walk_lags_a_source_at_0_3_mps(tmp_path: Path) -> None:
     assert set(dims.values()) == {2}
 
 
-@pytest.mark.parametrize(("name", "speed", "cv"), [pytest.param("claytor-lake", 0.3, True, marks=LOST),
-                                                   ("triad", 0.0, False)])
+@pytest.mark.parametrize(("name", "speed", "cv"), [("claytor-lake", 0.3, True), ("triad", 0.0, False)])
 def test_auto_reports_the_model_the_source_needs(name: str, speed: float, cv: bool, tmp_path: Path) -> None:
     m, restarts, dims = _run(_scenario(name, speed, 1, "auto"), tmp_path)
     assert set(dims.values()) == ({4} if cv else {2}), dims

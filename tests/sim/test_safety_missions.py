@@ -31,9 +31,7 @@ def _worst_navigation_error_m(log: Path) -> float:
     return worst
 
 
-@pytest.mark.parametrize("seed", [pytest.param(1, marks=pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open: with 80+ m of navigation error (defaults that keep it small turned off) the two "
-    "vehicles come 7.9 m apart, inside the 10 m clearance: the copies are made in drifted frames"))), 2, 3])
+@pytest.mark.parametrize("seed", [1, 2, 3])
 def test_standoff_holds_in_a_strong_current(seed: int, tmp_path: Path) -> None:
     """0.35 m/s current, the navigation estimating it only from its GPS fixes every 300 s: no
     start at the surface, no surfacing on the navigation's std and no navigation failsafe (the

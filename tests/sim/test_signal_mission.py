@@ -15,13 +15,15 @@ from sim_backend.runner import run_scenario
 from sim_backend.scenario import load_scenario
 from vehicle.log import read_log
 
-SEED_4 = pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open: since the safety filter's clearance rules of issue 8, seed 4's v2 takes 886 bearings "
-    "(more than 1000 before); the mission still passes the core acceptance"))
+MIRROR_START = pytest.mark.xfail(strict=True, reason=(
+    "issue 8, open: v2's first bearings put its estimate on the mirror side (410 m off); it circles it "
+    "out of hearing until v1, tracking within 3 m since 300 s, resolves its side by its own turns at "
+    "633 s and v2 adopts it: 934 bearings (the acceptance passes). Seed 4 did the same (886) before the "
+    "pilot's self-copy; which seed shows it moves with small changes of the first minutes' paths"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2, 3, pytest.param(4, marks=SEED_4), 5])
+@pytest.mark.parametrize("seed", [pytest.param(1, marks=MIRROR_START), 2, 3, 4, 5])
 def test_claytor_lake_at_signal_fidelity(seed: int, tmp_path: Path) -> None:
     sc = replace(load_scenario("claytor-lake"), seed=seed)
     res = run_scenario(sc, tmp_path, fidelity="signal")
