@@ -3,9 +3,10 @@
 The family's acceptance study (``cotrack study --family random --runs 200 --seed0 1001``, the
 closing note's table) runs 200 missions; CI runs the first six of those seeds here. Every
 one must keep the vehicle clearance and stay outside the standoff less 5 m; at least five of
-the six must pass the whole core acceptance. Measured on seeds 1101-1145 the family passes
-84 % (issue 8 closing note: not yet the 97 % the issue asks for), so one failure in six is
-within what the family does, and it names its seed and reason.
+the six must pass the whole core acceptance. Measured on seeds 5001-5100 the family passes
+86 % and 7 of 100 missions miss the clearance (issue 8, open: not yet the 97 % and 100 % the
+issue asks for), so one failure in six is within what the family does, and it names its
+seed and reason.
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ from vehicle.log import read_log
 MIRROR_START = pytest.mark.xfail(strict=True, reason=(
     "issue 8, open: v2's first bearings put its estimate on the mirror side (410 m off); it circles it "
     "out of hearing until v1, tracking within 3 m since 300 s, resolves its side by its own turns at "
-    "633 s and v2 adopts it: 934 bearings (the acceptance passes). Seed 4 did the same (886) before the "
-    "pilot's self-copy; which seed shows it moves with small changes of the first minutes' paths"))
+    "633 s and v2 adopts it: 927-934 bearings (the acceptance passes). Seed 4 did the same (886) while the "
+    "safety filter's not-closing tolerance ratcheted; which seed shows it moves with the first minutes' paths"))
 
 
 @pytest.mark.slow
