@@ -59,6 +59,7 @@ class RecedingHorizonLaw:
         self.not_converged = 0
         self.last_result: spg.SpgResult | None = None
         self.last_alpha: float | None = None
+        self.turned = 0
 
     # ------------------------------------------------------------------ phase
     def _update_mode(self, t_s: float, source: SourceBelief, team: list[Member]) -> None:
@@ -118,7 +119,7 @@ class RecedingHorizonLaw:
             form_e=self.e_perp if self.e_perp is not None else np.array([-u[1], u[0]]),
             form_w=(rc.formation_distance_weight, rc.formation_orientation_weight, rc.formation_velocity_weight,
                     rc.formation_speed_weight),
-            v_nom=c.speed_nominal_mps)
+            v_nom=c.speed_nominal_mps, tail_steps=round(rc.tail_s / rc.tail_step_s), tail_step_s=rc.tail_step_s)
 
     def _warm_start(self, t_s: float, p: Problem, team: list[Member]) -> np.ndarray:
         """The previous plan shifted by the steps since it was made (the last step repeated);
@@ -136,6 +137,30 @@ class RecedingHorizonLaw:
             v[i, H - k:], w[i, H - k:] = ov[-1], ow[-1]
         return p.scaled(v, w)
 
+    def turn_round_starts(self, p: Problem, z: np.ndarray, source: SourceBelief) -> list[np.ndarray]:
+        """Besides the warm start, one start per vehicle in which that vehicle turns round:
+        outward at the full turn rate until its heading to the line of sight is mirrored, then
+        circling the other way (the other vehicles keep the warm start). A gradient step never
+        crosses the endfire headings in between; from here the solve can see whether the other
+        sense of rotation pays (over the horizon and its tail)."""
+        if self.mode != "estimation" or p.tail_steps <= 0:
+            return []
+        v, w = p.controls(z)
+        out = []
+        for i in range(p.N):
+            n, e, psi = p.q0[i, 0], p.q0[i, 1], p.q0[i, 2]
+            dn, de = n - source.north_m, e - source.east_m
+            r = max(math.hypot(dn, de), 1.0)
+            beta = psi - math.atan2(de, dn)
+            sense = 1.0 if math.sin(beta) >= 0.0 else -1.0  # +1: going round clockwise (phi growing)
+            steps = min(p.H, math.ceil(math.pi / (p.w_max * p.T)))  # half a turn
+            vi, wi = v.copy(), w.copy()
+            vi[i, :] = self.cfg.speed_nominal_mps
+            wi[i, :steps] = -sense * p.w_max
+            wi[i, steps:] = -sense * self.cfg.speed_nominal_mps / r
+            out.append(p.scaled(vi, wi))
+        return out
+
     def _needs_solve(self, t_s: float, team: list[Member]) -> bool:
         if not self.plan or any(m.vehicle_id not in self.plan for m in team):
             return True
@@ -152,8 +177,18 @@ class RecedingHorizonLaw:
         p = self.problem(source, team)
         lo, hi = p.bounds()
         warm = bool(self.plan) and all(m.vehicle_id in self.plan for m in team)
-        res = spg.solve(p.evaluate, self._warm_start(t_s, p, team), lo, hi, tol=self.rc.tolerance,
+        z0 = self._warm_start(t_s, p, team)
+        res = spg.solve(p.evaluate, z0, lo, hi, tol=self.rc.tolerance,
                         max_iter=self.rc.max_iterations, alpha0=self.last_alpha if warm else None)
+        every = self.rc.turn_round_every
+        cands = self.turn_round_starts(p, z0, source) if every > 0 and self.solves % every == 0 else []
+        if cands:
+            f = [p.evaluate(c)[0] for c in cands]
+            alt = spg.solve(p.evaluate, cands[int(np.argmin(f))], lo, hi, tol=self.rc.tolerance,
+                            max_iter=self.rc.max_iterations)
+            if alt.f < res.f:
+                res = alt
+                self.turned += 1
         self.last_alpha = res.alpha
         v, w = p.controls(res.x)
         self.plan = {m.vehicle_id: (v[i].copy(), w[i].copy()) for i, m in enumerate(team)}

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vehicle.control import information_np as inp
+from vehicle.control import rhc_tail
 from vehicle.control.objective import ObjectiveSettings
 
 Arr = np.ndarray
@@ -88,6 +89,8 @@ class Problem:
     form_e: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))
     form_w: tuple[float, float, float, float] = (10.0, 5.0, 5.0, 0.1)  # c_d, c_o, c_v, c_s
     v_nom: float = 1.15
+    tail_steps: int = 0  # the terminal tail (vehicle.control.rhc_tail): samples beyond the horizon
+    tail_step_s: float = 10.0  # ... this far apart
     _j0: float | None = field(default=None, repr=False)
     _pairs: tuple[Arr, Arr, Arr, Arr, float] | None = field(default=None, repr=False)
     _path: tuple[Arr, Arr] | None = field(default=None, repr=False)
@@ -144,7 +147,7 @@ class Problem:
         stage[0] = 0.0
         stage[H] = 0.0
         if self.mode == "estimation":
-            V += self._estimation(qn, qe, psi, x_n, x_e, stage, gN, gE, gP)
+            V += self._estimation(qn, qe, psi, v, x_n, x_e, stage, gN, gE, gP, gv)
             if self.circ is not None and self.circ_radius is not None:
                 V += self._circulation(qn, qe, psi, x_n, x_e, gN, gE, gP)
         else:
@@ -166,26 +169,53 @@ class Problem:
         grad = np.concatenate([(dv * (self.v_max - self.v_min)).ravel(), (dw * self.w_max).ravel()])
         return float(V), grad
 
-    def _estimation(self, qn: Arr, qe: Arr, psi: Arr, x_n: Arr, x_e: Arr, stage: Arr, gN: Arr, gE: Arr,
-                    gP: Arr) -> float:
+    def _tail(self, qn: Arr, qe: Arr, psi: Arr, v: Arr, x_n: Arr, x_e: Arr) -> rhc_tail.Tail | None:
+        if self.tail_steps <= 0:
+            return None
+        H, T = self.H, self.T
+        t = self.tail_step_s * np.arange(1, self.tail_steps + 1)
+        path_n = self.src[0] + self.src_vel[0] * (H * T + t)
+        path_e = self.src[1] + self.src_vel[1] * (H * T + t)
+        return rhc_tail.extrapolate(qn[:, H], qe[:, H], psi[:, H], v[:, H - 1], float(x_n[H]), float(x_e[H]),
+                                    path_n, path_e, t)
+
+    def _estimation(self, qn: Arr, qe: Arr, psi: Arr, v: Arr, x_n: Arr, x_e: Arr, stage: Arr, gN: Arr, gE: Arr,
+                    gP: Arr, gv: Arr) -> float:
         st = self.settings
-        # the states the plan moves: j = 1..H (s[0] is fixed)
-        t = inp.sensor_terms(x_n[None, 1:], x_e[None, 1:], qn[:, 1:], qe[:, 1:], psi[:, 1:], st)
-        S11, S12, S22 = (np.concatenate([[0.0], t.U[k].sum(axis=0)]) for k in range(3))  # (H + 1,)
         H = self.H
-        weights = self.c1 * stage.copy()
+        tail = self._tail(qn, qe, psi, v, x_n, x_e)
+        K = 0 if tail is None else self.tail_steps
+        M = H + K
+        weights = np.zeros(M + 1)
+        weights[:H + 1] = self.c1 * stage
         weights[H] = self.c2
-        L11, L12, L22 = np.zeros(H + 1), np.zeros(H + 1), np.zeros(H + 1)
+        length = np.ones(M + 1)  # each state's step, in plan steps
+        length[H + 1:] = self.tail_step_s / self.T
+        weights[H + 1:] = self.c1 * length[H + 1:] / max(H - 1, 1)
+        if tail is None:
+            sn, se, sp, cn, ce = qn[:, 1:], qe[:, 1:], psi[:, 1:], x_n[None, 1:], x_e[None, 1:]
+        else:
+            t_n = self.src[0] + self.src_vel[0] * (H * self.T + tail.t)
+            t_e = self.src[1] + self.src_vel[1] * (H * self.T + tail.t)
+            sn, se = np.concatenate([qn[:, 1:], tail.n], axis=1), np.concatenate([qe[:, 1:], tail.e], axis=1)
+            sp = np.concatenate([psi[:, 1:], tail.psi], axis=1)
+            cn, ce = np.concatenate([x_n[1:], t_n])[None, :], np.concatenate([x_e[1:], t_e])[None, :]
+        # the states the plan moves: j = 1..M (s[0] is fixed)
+        t = inp.sensor_terms(cn, ce, sn, se, sp, st)
+        info = self.estimation == "information"
+        scale = length if info else np.ones(M + 1)  # a longer step gathers more bearings
+        S11, S12, S22 = (scale * np.concatenate([[0.0], t.U[k].sum(axis=0)]) for k in range(3))  # (M + 1,)
         V = 0.0
-        if self.estimation == "information":
+        if info:
             P = self.P0
             d0 = float(P[0, 0] * P[1, 1] - P[0, 1] ** 2)
             i11, i12, i22 = float(P[1, 1]) / d0, -float(P[0, 1]) / d0, float(P[0, 0]) / d0
-            q = self.q_s
+            qs = (self.q_s * length).tolist()
             s11, s12, s22, wl = S11.tolist(), S12.tolist(), S22.tolist(), weights.tolist()
-            l11s, l12s, l22s = [0.0] * (H + 1), [0.0] * (H + 1), [0.0] * (H + 1)
+            l11s, l12s, l22s = [0.0] * (M + 1), [0.0] * (M + 1), [0.0] * (M + 1)
             Is, Ks = [], []
-            for j in range(1, H + 1):
+            for j in range(1, M + 1):
+                q = qs[j]
                 det = i11 * i22 - i12 * i12
                 c11, c12, c22 = i22 / det + q, -i12 / det, i11 / det + q  # I^-1 + Q
                 dc = c11 * c22 - c12 * c12
@@ -194,13 +224,13 @@ class Problem:
                 i11, i12, i22 = k11 + s11[j], k12 + s12[j], k22 + s22[j]
                 Is.append((i11, i12, i22))
             l11 = l12 = l22 = 0.0
-            for j in range(H, 0, -1):
+            for j in range(M, 0, -1):
                 a11, a12, a22 = Is[j - 1]
                 det = a11 * a22 - a12 * a12
                 w_ = wl[j]
                 V -= w_ * math.log(det)
                 o11, o12, o22 = -w_ * a22 / det, w_ * a12 / det, -w_ * a11 / det  # -c_j I[j]^-1
-                if j < H:  # + K_j Lambda_{j+1} K_j (K symmetric)
+                if j < M:  # + K_j Lambda_{j+1} K_j (K symmetric)
                     K11, K12, K22 = Ks[j]
                     m11, m12 = l11 * K11 + l12 * K12, l11 * K12 + l12 * K22
                     m21, m22 = l12 * K11 + l22 * K12, l12 * K12 + l22 * K22
@@ -222,11 +252,33 @@ class Problem:
             # d(J/J0)/dU = -(J/J0) W
             f = -weights * Jn
             L11, L12, L22 = f * u22 / det, -f * u12 / det, f * u11 / det
-        tn, te, tp = inp.trace_with((L11[None, 1:], L12[None, 1:], L22[None, 1:]), t)
-        gN[:, 1:] += tn
-        gE[:, 1:] += te
-        gP[:, 1:] += tp
+        tn, te, tp = inp.trace_with(((scale * L11)[None, 1:], (scale * L12)[None, 1:], (scale * L22)[None, 1:]), t)
+        gN[:, 1:] += tn[:, :H]
+        gE[:, 1:] += te[:, :H]
+        gP[:, 1:] += tp[:, :H]
+        if tail is not None:
+            V += self._tail_standoff(tail, length[H + 1:], tn[:, H:], te[:, H:])
+            bn, be, bp, bv = rhc_tail.backprop(tail, tn[:, H:], te[:, H:], tp[:, H:])
+            gN[:, H] += bn
+            gE[:, H] += be
+            gP[:, H] += bp
+            gv[:, H - 1] += bv
         return V
+
+    def _tail_standoff(self, tail: rhc_tail.Tail, length: Arr, gn: Arr, ge: Arr) -> float:
+        """The standoff from the source over the tail (the tail holds the range: a plan must not
+        end inside its circle to gather the information beyond it); adds to gn, ge (N, K)."""
+        if self.src_radius is None:
+            return 0.0
+        R = self.src_radius
+        d = np.maximum(0.0, (R - tail.r) / R)  # (N,)
+        w = self.standoff_w / self.H * float(np.sum(length))
+        k = w * 2.0 * d / R  # -dV/dr
+        c, s = np.cos(tail.phi), np.sin(tail.phi)
+        share = length[None, :] / float(np.sum(length))
+        gn -= k[:, None] * c * share
+        ge -= k[:, None] * s * share
+        return w * float(np.sum(d * d))
 
     def _paper_j0(self) -> float:
         """det U^-1 at the present states (normalizes the paper's objective; computed once)."""
