@@ -6,20 +6,28 @@ counter-clockwise, with exact estimates and exact copies (a lockstep kinematic r
 laws and the safety filter on the unicycle model). On the paper's cost alone
 (``control.circulation: none``) J cares only about the lines of sight: broadside to port and
 broadside to starboard are both heading minima of J, so no gradient step turns either
-vehicle round. The two pass each other every half lap (about 21 m apart, outside the
-clearance, so the safety filter does not step in; at each pass both swing through endfire
-and come out circling the other way, still opposite), the separation cycles, and the team's
-geometry averages far from its optimum. The receding horizon, planning 30 s ahead on the same cost, sees the
-separation about to collapse and turns one vehicle round through the endfire headings a
-gradient step never crosses; the team then holds its right angle. With the circulation field
-(the default) the gradient law has no such minimum: both end circling clockwise.
+vehicle round: between the two lies endfire, where J is largest. The two pass each other
+every half lap (closest 17.8 m; the safety filter steers them apart there, and each swings
+through endfire and comes out circling the other way, still opposite), so the separation
+sweeps through 0 and pi and the geometry efficiency averages about 0.46.
+
+The receding horizon plans 30 s ahead on the same information, and cannot see the cost of
+opposite senses within 30 s either (a turn round at 6 deg/s takes the whole horizon, through
+endfire). Two things let it escape: the terminal tail (``vehicle.control.rhc_tail``: 60 s
+beyond the horizon with each vehicle holding its range and heading to the line of sight,
+where opposite senses lose the right angle and one sense keeps it), and every second solve
+a second start from the plan in which one vehicle turns round (``rhc.turn_round_every``),
+the lower plan kept. It turns one vehicle round within the first minute, on its own plan
+(the safety filter changes none of its commands), and the team then holds its right angle.
+With the circulation field (the default) the gradient law has no such minimum: both end
+circling clockwise.
 """
 
 from __future__ import annotations
 
 import math
 import random
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
@@ -44,57 +52,77 @@ def _start(rng: random.Random) -> list[tuple[float, float, float, float, float]]
             (r * math.cos(a + 1.57 + d), r * math.sin(a + 1.57 + d), a + 1.57 - math.pi / 2, 1.15, 0.0)]
 
 
+@dataclass
+class Log:
+    """One lockstep run, per 1 s step: each vehicle's heading to the line of sight (gamma, rad;
+    +pi/2: the source abeam to port... either side is broadside), the team's geometry
+    efficiency, the pair distance (m), and how many commands the safety filter changed."""
+
+    gamma: list[list[float]] = field(default_factory=list)
+    eff: list[float] = field(default_factory=list)
+    dist_m: list[float] = field(default_factory=list)
+    filtered: list[int] = field(default_factory=list)
+
+    def late(self, key: str) -> list:  # the last 20 %
+        v = getattr(self, key)
+        return v[len(v) * 4 // 5:]
+
+
 def _run(states: list[tuple[float, float, float, float, float]], law: ControlLaw, cfg: ControlConfig,
-         steps: int = 1200) -> tuple[list[float], list[float], float]:
-    """(gamma of each vehicle at the end, geometry efficiency per step, closest approach)."""
+         steps: int = 1200) -> Log:
     dyn = Dynamics()
-    eff, closest = [], math.inf
+    log = Log()
     for k in range(steps):
         team = [Member(i + 1, s, 3.0) for i, s in enumerate(states)]
         cmds = law.commands(float(k), BELIEF, team).commands
         planned = getattr(law, "planned_paths", None)
         paths = planned(float(k), team, sample_times(cfg)) if planned is not None else None
-        cmds, _ = filter_commands(cfg, BELIEF, team, cmds, [0, 1], (0.0, 0.0), paths)
+        cmds, changed = filter_commands(cfg, BELIEF, team, cmds, [0, 1], (0.0, 0.0), paths)
         states = [propagate(s, v, w, 1.0, dyn) for s, (v, w) in zip(states, cmds)]
         phis = [math.atan2(s[1], s[0]) for s in states]
-        eff.append(1.0 - abs(np.mean([np.exp(2j * p) for p in phis])) ** 2)
-        closest = min(closest, math.hypot(states[0][0] - states[1][0], states[0][1] - states[1][1]))
-    gammas = [math.atan2(math.sin(math.atan2(-s[1], -s[0]) - s[2]), math.cos(math.atan2(-s[1], -s[0]) - s[2]))
-              for s in states]
-    return gammas, eff, closest
+        log.eff.append(1.0 - abs(np.mean([np.exp(2j * p) for p in phis])) ** 2)
+        log.dist_m.append(math.hypot(states[0][0] - states[1][0], states[0][1] - states[1][1]))
+        log.gamma.append([math.remainder(math.atan2(-s[1], -s[0]) - s[2], 2.0 * math.pi) for s in states])
+        log.filtered.append(changed)
+    return log
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the receding horizon no longer escapes at the default settings: it did with the circle 15 m outside "
-    "the grown standoff (standoff_margin_m, 25 m since a1a6e25) and the filter's coarse candidate turns; "
-    "its escape came from the safety filter's hard turn, not from its plan (issue 8 closing note)"))
+def _broadside(g: float) -> bool:
+    return abs(abs(g) - math.pi / 2) < math.radians(15.0)
+
+
 def test_the_gradient_law_stays_trapped_where_the_receding_horizon_escapes() -> None:
-    """Six such starts: the gradient law's geometry averages below 0.5 over the last 20 % in
-    every one; the receding horizon ends in one sense of rotation, broadside, with the right
-    angle held (efficiency above 0.95) in at least four, and above 0.85 on average."""
+    """Three such starts, 1200 s each. The gradient law: the two vehicles in opposite senses for
+    the whole last 20 %, both broadside (each at a heading minimum of J) most of it (they swing
+    through endfire as they pass, helped by the safety filter), while the separation
+    sweeps through 0 and pi (efficiency from below 0.1 to above 0.9, mean below 0.5): the
+    local minimum. The receding horizon: one sense of rotation, both broadside, efficiency
+    above 0.95 over the last 20 %, the clearance kept, and the turn is its own (a turn-round
+    start won a solve; the safety filter changed no command of the run)."""
     cfg = replace(ControlConfig(), circulation="none")
     rcfg = replace(cfg, law="rhc")
     rng = random.Random(1)
-    escaped, rhc_eff = 0, []
-    for _ in range(6):
+    for _ in range(3):
         start = _start(rng)
-        _, eff, closest = _run(start, GradientLaw(cfg, NOISE), cfg)
-        assert closest >= cfg.vehicle_clearance_m
-        assert float(np.mean(eff[-240:])) < 0.5
-        gammas, eff, closest = _run(start, RecedingHorizonLaw(rcfg, NOISE, 0.02), rcfg)
-        assert closest >= cfg.vehicle_clearance_m
-        late = float(np.mean(eff[-240:]))
-        rhc_eff.append(late)
-        broadside = all(abs(abs(g) - math.pi / 2) < math.radians(15.0) for g in gammas)
-        escaped += gammas[0] * gammas[1] > 0.0 and broadside and late > 0.95
-    assert escaped >= 4 and float(np.mean(rhc_eff)) > 0.85
+        g = _run(start, GradientLaw(cfg, NOISE), cfg)
+        assert min(g.dist_m) >= cfg.vehicle_clearance_m
+        assert all(a * b < 0.0 for a, b in g.late("gamma"))
+        assert np.mean([_broadside(a) and _broadside(b) for a, b in g.late("gamma")]) > 0.6
+        assert min(g.late("eff")) < 0.1 and max(g.late("eff")) > 0.9 and float(np.mean(g.late("eff"))) < 0.5
+        law = RecedingHorizonLaw(rcfg, NOISE, 0.02)
+        r = _run(start, law, rcfg)
+        assert min(r.dist_m) >= cfg.vehicle_clearance_m
+        assert all(a * b > 0.0 for a, b in r.late("gamma"))
+        assert all(_broadside(a) and _broadside(b) for a, b in r.gamma[-60:])
+        assert float(np.mean(r.late("eff"))) > 0.95
+        assert law.turned >= 1 and sum(r.filtered) == 0
 
 
 def test_with_the_circulation_field_the_gradient_law_has_no_such_minimum() -> None:
     cfg = ControlConfig()
     rng = random.Random(1)
     for _ in range(3):
-        gammas, eff, closest = _run(_start(rng), GradientLaw(cfg, NOISE), cfg, 900)
-        assert closest >= cfg.vehicle_clearance_m
-        assert all(abs(g - math.pi / 2) < math.radians(15.0) for g in gammas)  # both clockwise, broadside
-        assert float(np.mean(eff[-180:])) > 0.95
+        log = _run(_start(rng), GradientLaw(cfg, NOISE), cfg, 900)
+        assert min(log.dist_m) >= cfg.vehicle_clearance_m
+        assert all(abs(g - math.pi / 2) < math.radians(15.0) for g in log.gamma[-1])  # both clockwise, broadside
+        assert float(np.mean(log.late("eff"))) > 0.95
