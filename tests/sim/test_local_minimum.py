@@ -30,7 +30,6 @@ import random
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import pytest
 
 from vehicle.config.control_config import ControlConfig
 from vehicle.config.vehicle_config import ArrayConfig
