@@ -138,26 +138,30 @@ class RecedingHorizonLaw:
         return p.scaled(v, w)
 
     def turn_round_starts(self, p: Problem, z: np.ndarray, source: SourceBelief) -> list[np.ndarray]:
-        """Besides the warm start, one start per vehicle in which that vehicle turns round:
-        outward at the full turn rate until its heading to the line of sight is mirrored, then
-        circling the other way (the other vehicles keep the warm start). A gradient step never
-        crosses the endfire headings in between; from here the solve can see whether the other
-        sense of rotation pays (over the horizon and its tail)."""
-        if self.mode != "estimation" or p.tail_steps <= 0:
+        """Besides the warm start, one start per vehicle going round the source against the
+        rest of the team (both, for two in opposite senses; none when the team goes round in
+        one sense): that vehicle turns outward at the full rate for half a turn, then circles
+        the other way, the others keep the warm start. A gradient step never crosses the
+        endfire headings in between; from here the solve sees whether the other sense pays
+        (over the horizon and its tail)."""
+        if self.mode != "estimation" or p.tail_steps <= 0 or p.N < 2:
             return []
-        v, w = p.controls(z)
-        out = []
+        senses, ranges = [], []
         for i in range(p.N):
-            n, e, psi = p.q0[i, 0], p.q0[i, 1], p.q0[i, 2]
-            dn, de = n - source.north_m, e - source.east_m
-            r = max(math.hypot(dn, de), 1.0)
-            beta = psi - math.atan2(de, dn)
-            sense = 1.0 if math.sin(beta) >= 0.0 else -1.0  # +1: going round clockwise (phi growing)
-            steps = min(p.H, math.ceil(math.pi / (p.w_max * p.T)))  # half a turn
+            dn, de = p.q0[i, 0] - source.north_m, p.q0[i, 1] - source.east_m
+            beta = p.q0[i, 2] - math.atan2(de, dn)  # heading from the outward radial
+            senses.append(1 if math.sin(beta) >= 0.0 else -1)  # +1: going round clockwise (phi growing)
+            ranges.append(max(math.hypot(dn, de), 1.0))
+        total = sum(senses)
+        odd = [i for i in range(p.N) if total == 0 or senses[i] * total < 0]
+        v, w = p.controls(z)
+        steps = min(p.H, math.ceil(math.pi / (p.w_max * p.T)))
+        out = []
+        for i in odd:
             vi, wi = v.copy(), w.copy()
             vi[i, :] = self.cfg.speed_nominal_mps
-            wi[i, :steps] = -sense * p.w_max
-            wi[i, steps:] = -sense * self.cfg.speed_nominal_mps / r
+            wi[i, :steps] = -senses[i] * p.w_max
+            wi[i, steps:] = -senses[i] * self.cfg.speed_nominal_mps / ranges[i]
             out.append(p.scaled(vi, wi))
         return out
 
@@ -178,17 +182,20 @@ class RecedingHorizonLaw:
         lo, hi = p.bounds()
         warm = bool(self.plan) and all(m.vehicle_id in self.plan for m in team)
         z0 = self._warm_start(t_s, p, team)
-        res = spg.solve(p.evaluate, z0, lo, hi, tol=self.rc.tolerance,
+        D = p.preconditioner()
+        fun = _scaled(p.evaluate, D)
+        res = spg.solve(fun, z0 / D, lo / D, hi / D, tol=self.rc.tolerance,
                         max_iter=self.rc.max_iterations, alpha0=self.last_alpha if warm else None)
         every = self.rc.turn_round_every
         cands = self.turn_round_starts(p, z0, source) if every > 0 and self.solves % every == 0 else []
         if cands:
             f = [p.evaluate(c)[0] for c in cands]
-            alt = spg.solve(p.evaluate, cands[int(np.argmin(f))], lo, hi, tol=self.rc.tolerance,
+            alt = spg.solve(fun, cands[int(np.argmin(f))] / D, lo / D, hi / D, tol=self.rc.tolerance,
                             max_iter=self.rc.max_iterations)
             if alt.f < res.f:
                 res = alt
                 self.turned += 1
+        res.x = res.x * D
         self.last_alpha = res.alpha
         v, w = p.controls(res.x)
         self.plan = {m.vehicle_id: (v[i].copy(), w[i].copy()) for i, m in enumerate(team)}
@@ -246,6 +253,14 @@ class RecedingHorizonLaw:
         ln_j = Information(sensor_terms(source.north_m, source.east_m, poses, self.settings), self.cfg.prior_std_m).ln_j
         pg = self.last_result.pg_inf if self.last_result is not None else math.nan
         return LawOutput(out, ln_j, 0.0, pg, events, self.mode)
+
+
+def _scaled(fun: spg.Objective, D: np.ndarray) -> spg.Objective:
+    """``fun`` in the variables ``y = z / D`` (the box scales with them)."""
+    def f(y: np.ndarray) -> tuple[float, np.ndarray]:
+        v, g = fun(y * D)
+        return v, g * D
+    return f
 
 
 def _largest_std(cov: tuple[float, float, float]) -> float:

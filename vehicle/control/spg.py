@@ -62,7 +62,7 @@ def solve(fun: Objective, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, 
     evals = 1
     if not (math.isfinite(f) and np.all(np.isfinite(g))):
         return SpgResult(x, f, 0, evals, math.inf, False, "nonfinite")
-    best_x, best_f = x.copy(), f
+    best_x, best_f, best_g = x.copy(), f, g
     pg = float(np.max(np.abs(np.clip(x - g, lo, hi) - x))) if x.size else 0.0
     alpha = alpha0 if alpha0 is not None else (1.0 / pg if pg > 0.0 else 1.0)
     alpha = min(ALPHA_MAX, max(ALPHA_MIN, alpha))
@@ -72,11 +72,9 @@ def solve(fun: Objective, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, 
         if pg <= tol:
             return SpgResult(best_x, best_f, it, evals, pg, True, "tolerance", alpha)
         if it >= max_iter:
-            return SpgResult(best_x, best_f, it, evals, _pg(best_x, fun, lo, hi, x, g, best_f, f), False, "max_iter",
-                             alpha)
+            return SpgResult(best_x, best_f, it, evals, _pg(best_x, best_g, lo, hi), False, "max_iter", alpha)
         if evals >= max_eval:
-            return SpgResult(best_x, best_f, it, evals, _pg(best_x, fun, lo, hi, x, g, best_f, f), False, "max_eval",
-                             alpha)
+            return SpgResult(best_x, best_f, it, evals, _pg(best_x, best_g, lo, hi), False, "max_eval", alpha)
         it += 1
         d = np.clip(x - alpha * g, lo, hi) - x
         gtd = float(g @ d)
@@ -108,14 +106,10 @@ def solve(fun: Objective, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray, 
         if callback is not None:
             callback(x, f)
         if f < best_f:
-            best_x, best_f = x.copy(), f
+            best_x, best_f, best_g = x.copy(), f, g
         pg = float(np.max(np.abs(np.clip(x - g, lo, hi) - x)))
 
 
-def _pg(best_x: np.ndarray, fun: Objective, lo: np.ndarray, hi: np.ndarray, x: np.ndarray, g: np.ndarray,
-        best_f: float, f: float) -> float:
-    """The projected-gradient norm at the best point (the current one's if they coincide)."""
-    if best_f == f:
-        return float(np.max(np.abs(np.clip(x - g, lo, hi) - x)))
-    _, gb = fun(best_x)
-    return float(np.max(np.abs(np.clip(best_x - gb, lo, hi) - best_x)))
+def _pg(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The projected-gradient norm at x, from the gradient kept with it (no evaluation)."""
+    return float(np.max(np.abs(np.clip(x - g, lo, hi) - x))) if x.size else 0.0
