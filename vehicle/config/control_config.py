@@ -121,4 +121,7 @@ class ControlConfig:
         if self.rhc.replan_s > self.rhc.horizon_steps * self.rhc.step_s:
             return ("rhc.replan_s", f"at most the horizon, {self.rhc.horizon_steps * self.rhc.step_s:g} s",
                     self.rhc.replan_s)
+        if 0.0 < self.rhc.tail_s < self.rhc.tail_step_s:
+            return ("rhc.tail_step_s", f"at most tail_s = {self.rhc.tail_s:g} (or tail_s: 0 for no tail)",
+                    self.rhc.tail_step_s)
         return None

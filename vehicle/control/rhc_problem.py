@@ -241,28 +241,25 @@ class Problem:
         gE[:, 1:] += te[:, :H]
         gP[:, 1:] += tp[:, :H]
         if tail is not None:
-            V += self._tail_standoff(tail, length[H + 1:], tn[:, H:], te[:, H:])
-            bn, be, bp, bv = rhc_tail.backprop(tail, tn[:, H:], te[:, H:], tp[:, H:])
+            v_s, g_r = self._tail_standoff(tail, length[H + 1:])
+            V += v_s
+            bn, be, bp, bv = rhc_tail.backprop(tail, tn[:, H:], te[:, H:], tp[:, H:], g_r)
             gN[:, H] += bn
             gE[:, H] += be
             gP[:, H] += bp
             gv[:, H - 1] += bv
         return V
 
-    def _tail_standoff(self, tail: rhc_tail.Tail, length: Arr, gn: Arr, ge: Arr) -> float:
+    def _tail_standoff(self, tail: rhc_tail.Tail, length: Arr) -> tuple[float, Arr | float]:
         """The standoff from the source over the tail (the tail holds the range: a plan must not
-        end inside its circle to gather the information beyond it); adds to gn, ge (N, K)."""
+        end inside its circle to gather the information beyond it), and its gradient with
+        respect to the tail's range (N,)."""
         if self.src_radius is None:
-            return 0.0
+            return 0.0, 0.0
         R = self.src_radius
         d = np.maximum(0.0, (R - tail.r) / R)  # (N,)
         w = self.standoff_w / self.H * float(np.sum(length))
-        k = w * 2.0 * d / R  # -dV/dr
-        c, s = np.cos(tail.phi), np.sin(tail.phi)
-        share = length[None, :] / float(np.sum(length))
-        gn -= k[:, None] * c * share
-        ge -= k[:, None] * s * share
-        return w * float(np.sum(d * d))
+        return w * float(np.sum(d * d)), -w * 2.0 * d / R
 
     def _paper_j0(self) -> float:
         """det U^-1 at the present states (normalizes the paper's objective; computed once)."""

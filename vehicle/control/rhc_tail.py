@@ -42,6 +42,8 @@ class Tail:
     v: Arr  # (N,)
     omega: Arr  # (N,) rad/s about the source
     phi: Arr  # (N, K)
+    cos_phi: Arr  # (N, K)
+    sin_phi: Arr
     t: Arr  # (K,) s after the plan's end
 
 
@@ -55,18 +57,20 @@ def extrapolate(n: Arr, e: Arr, psi: Arr, v: Arr, c_n: float, c_e: float, path_n
     beta = psi - phi0
     omega = v * np.sin(beta) / r
     phi = phi0[:, None] + omega[:, None] * t[None, :]
-    pn = path_n[None, :] + r[:, None] * np.cos(phi)
-    pe = path_e[None, :] + r[:, None] * np.sin(phi)
-    return Tail(pn, pe, phi + beta[:, None], r, dn, de, beta, v, omega, phi, t)
+    c, s = np.cos(phi), np.sin(phi)
+    pn = path_n[None, :] + r[:, None] * c
+    pe = path_e[None, :] + r[:, None] * s
+    return Tail(pn, pe, phi + beta[:, None], r, dn, de, beta, v, omega, phi, c, s, t)
 
 
-def backprop(tl: Tail, g_n: Arr, g_e: Arr, g_psi: Arr) -> tuple[Arr, Arr, Arr, Arr]:
-    """The gradient with respect to the tail's poses (N, K each) as gradients with respect to
-    the terminal north, east, heading and the last speed (N,) each."""
-    c, s = np.cos(tl.phi), np.sin(tl.phi)
+def backprop(tl: Tail, g_n: Arr, g_e: Arr, g_psi: Arr, g_r: Arr | float = 0.0) -> tuple[Arr, Arr, Arr, Arr]:
+    """The gradient with respect to the tail's poses (N, K each), plus ``g_r`` (N,) with
+    respect to the tail's range itself, as gradients with respect to the terminal north,
+    east, heading and the last speed (N,) each."""
+    c, s = tl.cos_phi, tl.sin_phi
     r = tl.r
     d_ph = r[:, None] * (-g_n * s + g_e * c) + g_psi  # dV/dphi(t)
-    d_r = np.sum(g_n * c + g_e * s, axis=1)
+    d_r = np.sum(g_n * c + g_e * s, axis=1) + g_r
     d_phi0 = np.sum(d_ph, axis=1)
     d_om = d_ph @ tl.t
     d_beta = np.sum(g_psi, axis=1) + d_om * tl.v * np.cos(tl.beta) / r
