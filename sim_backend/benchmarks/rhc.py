@@ -1,13 +1,16 @@
 """``cotrack benchmark rhc``: what a receding-horizon solve costs, and SPG against L-BFGS-B.
 
-Problems: N = 2 and 4 vehicles on and around their circles (the estimation objective,
-predicted information, H = 30 steps of 1 s, the default weights), a sequence of solves
+Problems: N = 2 and 4 vehicles on and around their circles, all going round one way (the
+estimation objective, predicted information, H = 30 steps of 1 s and the 60 s terminal
+tail, the default weights), a sequence of solves
 ``replan_s`` apart where each one starts from the previous plan shifted (warm), the team
 moved along the plan in between. For each solve: CPU time (``HostStopwatch.process_cpu_s``; the
 machine may be shared) and wall time, SPG iterations and evaluations, and the objective
 reached. The same problems, from the same warm starts, go to scipy's L-BFGS-B twice: with
 the same iteration budget, and to convergence; the objective column is the gap to the
-lowest value any of them reached, relative to the decrease from the warm start.
+lowest value any of them reached, relative to the decrease from the warm start. Then the
+SPG solves alone for a team with its last vehicle going round the other way: there every
+``rhc.turn_round_every``-th solve is two (the second from a turn-round start).
 
 Then the cost of one evaluation of the objective and its adjoint gradient for N = 2, 4, 8
 and H = 15, 30, 60 (per N H it should be about flat: linear in N H), and one
@@ -37,14 +40,15 @@ NOISE = NoiseModel(snr_ref_db=-10.0)
 BELIEF = SourceBelief(0.0, 0.0, (16.0, 2.0, 9.0))
 
 
-def team(n: int, seed: int) -> list[Member]:
-    """N vehicles 55-110 m from the source, spread around, headings near their circle's."""
+def team(n: int, seed: int, opposite: bool = False) -> list[Member]:
+    """N vehicles 55-110 m from the source, spread around, headings near their circle's (all
+    going round clockwise; ``opposite``: the last one counter-clockwise)."""
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
         phi = 2.0 * math.pi * k / n + rng.uniform(-0.4, 0.4)
         r = rng.uniform(55.0, 110.0)
-        psi = phi + math.pi / 2 + rng.uniform(-0.6, 0.6)
+        psi = phi + (-1.0 if opposite and k == n - 1 else 1.0) * math.pi / 2 + rng.uniform(-0.6, 0.6)
         out.append(Member(k + 1, (r * math.cos(phi), r * math.sin(phi), psi, 1.1, 0.0), 3.0,
                           0.0 if k == 0 else 4.0, 0.0 if k == 0 else 0.15))
     return out
@@ -65,11 +69,12 @@ def _bind(fn: Callable[..., object], *args: object) -> Callable[[], object]:
     return lambda: fn(*args)
 
 
-def solve_sequence(n: int, seed: int, solves: int, cfg: ControlConfig) -> list[dict[str, float]]:
+def solve_sequence(n: int, seed: int, solves: int, cfg: ControlConfig, opposite: bool = False,
+                   compare: bool = True) -> list[dict[str, float]]:
     """The warm SPG solves first, timed; then L-BFGS-B on the same problems and starts (its
     BLAS threads would otherwise spin during the SPG solves and be counted as their CPU)."""
     law = RecedingHorizonLaw(cfg, NOISE, 0.02)
-    members = team(n, seed)
+    members = team(n, seed, opposite)
     rows = []
     problems = []
     dt = cfg.rhc.replan_s
@@ -88,6 +93,8 @@ def solve_sequence(n: int, seed: int, solves: int, cfg: ControlConfig) -> list[d
         # move the team along the plan to the next solve (the vehicles do what was planned)
         idx = round(dt / cfg.rhc.step_s)
         members = [replace(m, state=_advance(law, m, idx)) for m in members]
+    if not compare:
+        return rows
     for row, (p, z0) in zip(rows, problems):
         lo, hi = p.bounds()
         row.update(_lbfgsb(p.evaluate, z0, lo, hi, cfg.rhc.max_iterations))
@@ -173,10 +180,14 @@ def run(solves: int = 30, seed: int = 1, calls: int = 100, repeats: int = 5) -> 
             t = np.array([r[f"{key}_ms"] for r in rows])
             lines.append(f"{n:>3} {label:<22}{np.median(t):>10.1f}{np.percentile(t, 95):>8.1f}{'':>9}"
                          f"{np.median([r[f'{key}_iters'] for r in rows]):>7.0f}{'':>7}{'':>6}{gap(key + '_f'):>10.3f}")
+        opp = np.array([r["cpu_ms"] for r in solve_sequence(n, seed, solves, cfg, opposite=True, compare=False)])
+        lines.append(f"{n:>3} {'SPG, one vehicle against':<22}{np.median(opp):>10.1f}{np.percentile(opp, 95):>8.1f}")
         target = TARGET_MEDIAN_MS[n]
         verdicts.append(f"target median <= {target:.0f} ms at N = {n}, warm: {'met' if med <= target else 'NOT met'} "
                         f"({med:.1f} ms CPU)")
     lines += ["", "obj gap: (f - lowest f any solver reached) / (f at the warm start - that), median over the solves",
+              "SPG, one vehicle against: the last vehicle going round the other way, so that every "
+              f"{rc.turn_round_every}. solve has a second, turn-round start (rhc.turn_round_every)",
               *verdicts, "", "one evaluation of the objective and its adjoint gradient (CPU, best of 5)",
               *eval_cost_table(cfg, calls, repeats), "",
               "GradientLaw.commands for the whole team (CPU, best of 5; O(N) per vehicle)",
