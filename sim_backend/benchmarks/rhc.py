@@ -1,16 +1,18 @@
 """``cotrack benchmark rhc``: what a receding-horizon solve costs, and SPG against L-BFGS-B.
 
 Problems: N = 2 and 4 vehicles on and around their circles, all going round one way (the
-estimation objective, predicted information, H = 30 steps of 1 s and the 60 s terminal
-tail, the default weights), a sequence of solves
+estimation objective, predicted information, H = 30 steps of 1 s, the default weights and
+the circulation field), a sequence of solves
 ``replan_s`` apart where each one starts from the previous plan shifted (warm), the team
 moved along the plan in between. For each solve: CPU time (``HostStopwatch.process_cpu_s``; the
 machine may be shared) and wall time, SPG iterations and evaluations, and the objective
 reached. The same problems, from the same warm starts, go to scipy's L-BFGS-B twice: with
 the same iteration budget, and to convergence; the objective column is the gap to the
 lowest value any of them reached, relative to the decrease from the warm start. Then the
-SPG solves alone for a team with its last vehicle going round the other way: there every
-``rhc.turn_round_every``-th solve is two (the second from a turn-round start).
+SPG solves alone on the paper's cost without the field (``control.circulation: none``),
+where the estimation cost has its terminal tail: for the same team, and for one whose last
+vehicle goes round the other way, where every ``rhc.turn_round_every``-th solve is two
+(the second from a turn-round start).
 
 Then the cost of one evaluation of the objective and its adjoint gradient for N = 2, 4, 8
 and H = 15, 30, 60 (per N H it should be about flat: linear in N H), and one
@@ -180,14 +182,20 @@ def run(solves: int = 30, seed: int = 1, calls: int = 100, repeats: int = 5) -> 
             t = np.array([r[f"{key}_ms"] for r in rows])
             lines.append(f"{n:>3} {label:<22}{np.median(t):>10.1f}{np.percentile(t, 95):>8.1f}{'':>9}"
                          f"{np.median([r[f'{key}_iters'] for r in rows]):>7.0f}{'':>7}{'':>6}{gap(key + '_f'):>10.3f}")
-        opp = np.array([r["cpu_ms"] for r in solve_sequence(n, seed, solves, cfg, opposite=True, compare=False)])
-        lines.append(f"{n:>3} {'SPG, one vehicle against':<22}{np.median(opp):>10.1f}{np.percentile(opp, 95):>8.1f}")
+        bare = replace(cfg, circulation="none")
+        for label, opposite in (("SPG, no field", False), ("SPG, no field, 1 against", True)):
+            rs = solve_sequence(n, seed, solves, bare, opposite=opposite, compare=False)
+            t = np.array([r["cpu_ms"] for r in rs])
+            lines.append(f"{n:>3} {label:<22}{np.median(t):>10.1f}{np.percentile(t, 95):>8.1f}"
+                         f"{np.median([r['wall_ms'] for r in rs]):>9.1f}{np.median([r['iters'] for r in rs]):>7.0f}"
+                         f"{np.median([r['evals'] for r in rs]):>7.0f}{np.mean([r['converged'] for r in rs]):>6.2f}")
         target = TARGET_MEDIAN_MS[n]
         verdicts.append(f"target median <= {target:.0f} ms at N = {n}, warm: {'met' if med <= target else 'NOT met'} "
                         f"({med:.1f} ms CPU)")
     lines += ["", "obj gap: (f - lowest f any solver reached) / (f at the warm start - that), median over the solves",
-              "SPG, one vehicle against: the last vehicle going round the other way, so that every "
-              f"{rc.turn_round_every}. solve has a second, turn-round start (rhc.turn_round_every)",
+              "SPG, no field: control.circulation none, where the estimation cost has the terminal tail "
+              f"(rhc.tail_s = {rc.tail_s:g} s); 1 against: the last vehicle going round the other way, so that "
+              f"every {rc.turn_round_every}. solve is two (the second from a turn-round start)",
               *verdicts, "", "one evaluation of the objective and its adjoint gradient (CPU, best of 5)",
               *eval_cost_table(cfg, calls, repeats), "",
               "GradientLaw.commands for the whole team (CPU, best of 5; O(N) per vehicle)",

@@ -15,12 +15,15 @@ The receding horizon plans 30 s ahead on the same information, and cannot see th
 opposite senses within 30 s either (a turn round at 6 deg/s takes the whole horizon, through
 endfire). Two things let it escape: the terminal tail (``vehicle.control.rhc_tail``: 60 s
 beyond the horizon with each vehicle holding its range and heading to the line of sight,
-where opposite senses lose the right angle and one sense keeps it), and every second solve
-a second start from the plan in which one vehicle turns round (``rhc.turn_round_every``),
-the lower plan kept. It turns one vehicle round within the first minute, on its own plan
-(the safety filter changes none of its commands), and the team then holds its right angle.
-With the circulation field (the default) the gradient law has no such minimum: both end
-circling clockwise.
+where opposite senses lose the right angle and one sense keeps it), and, while a vehicle
+goes round against the other, a second start for every solve in which it turns round
+(``rhc.turn_round_every``), the lower plan kept. It turns one vehicle round within the
+first minute, on its own plan (the safety filter changes none of its commands), and the
+team then holds its right angle. (Every second solve was not enough: a last-bit change
+in the cost could leave one start of six without a winning turn-round start for 1200 s.)
+Both apply on the paper's cost alone (``control.circulation: none``, as here); with the
+circulation field (the default) the field sets the sense, for both laws, and the gradient
+law has no such minimum: both end circling clockwise.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ from sim_backend.benchmarks import rhc
 
 def test_rhc_table_has_every_row() -> None:
     table = rhc.run(solves=2, calls=2, repeats=1)
-    for label in ("SPG (cotrack)", "SPG, one vehicle against", "L-BFGS-B, 20 iters", "L-BFGS-B, converged",
+    for label in ("SPG (cotrack)", "SPG, no field, 1 against", "L-BFGS-B, 20 iters", "L-BFGS-B, converged",
                   "target median <= 10 ms at N = 2",
                   "target median <= 40 ms at N = 4", "us/(N H)", "GradientLaw.commands", "us/vehicle"):
         assert label in table, label

@@ -92,9 +92,13 @@ def _circling(senses: list[int], r: float = 70.0) -> list[Member]:
 def test_turn_round_starts_for_the_vehicles_going_round_against_the_team(senses: list[int],
                                                                           turning: list[int]) -> None:
     belief = SourceBelief(0.0, 0.0, (4.0, 0.0, 4.0))
-    law = RecedingHorizonLaw(ControlConfig(law="rhc"), NOISE, 0.02)
     team = _circling(senses)
+    field = RecedingHorizonLaw(ControlConfig(law="rhc"), NOISE, 0.02)  # the field sets the sense: no tail
+    p = field.problem(belief, team)
+    assert p.tail_steps == 0 and field.turn_round_starts(p, field._warm_start(0.0, p, team), belief) == []
+    law = RecedingHorizonLaw(ControlConfig(law="rhc", circulation="none"), NOISE, 0.02)
     p = law.problem(belief, team)
+    assert p.tail_steps == 6
     z = law._warm_start(0.0, p, team)
     starts = law.turn_round_starts(p, z, belief)
     assert len(starts) == len(turning)

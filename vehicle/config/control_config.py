@@ -31,11 +31,13 @@ class RhcConfig:
     tail_s: float = param(60.0, unit="s", lo=0.0, hi=3600.0,
                           help="terminal tail of the estimation cost: beyond the horizon each vehicle holds its "
                                "range, heading to the line of sight and speed about the source this long "
-                               "(vehicle/control/rhc_tail.py); 0: none")
+                               "(vehicle/control/rhc_tail.py); 0: none. Only with circulation: none (with the "
+                               "field, the field sets the sense of rotation)")
     tail_step_s: float = param(10.0, unit="s", lo=0.1, hi=600.0, help="... sampled this often")
-    turn_round_every: int = param(2, lo=0, hi=1000,
-                                  help="every this many solves, a second solve starts from the plan in which one "
-                                       "vehicle turns round (the best of them); the lower plan is kept; 0: never")
+    turn_round_every: int = param(1, lo=0, hi=1000,
+                                  help="while a vehicle goes round against the team, every this many solves a "
+                                       "second solve starts from the plan in which it turns round; the lower plan is "
+                                       "kept; 0: never. Only with the tail (circulation: none)")
     c1: float = param(1.0, lo=0.0, hi=1e6, help="weight of the stage estimation cost")
     c2: float = param(1.0, lo=0.0, hi=1e6, help="weight of the terminal estimation cost")
     standoff_weight: float = param(20.0, lo=0.0, hi=1e6, help="weight of the standoff penalty per step")

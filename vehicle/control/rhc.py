@@ -47,6 +47,10 @@ class RecedingHorizonLaw:
         self.q_rw = process_noise_m2_per_s
         self.c_f = circulation_weight(noise) if cfg.circulation == "field" else 0.0
         self.sense = 1 if cfg.rotation == "clockwise" else -1
+        # the tail and the turn-round start give the team one sense of rotation on the paper's
+        # cost alone; with the circulation field, the field sets the sense (and a second start
+        # that a teammate's copy of the plan may not take only makes the plan less predictable)
+        self.tail_steps = round(self.rc.tail_s / self.rc.tail_step_s) if self.c_f == 0.0 else 0
         self.t_start: float | None = None
         self.mode = "estimation"
         self.switch_reason = ""
@@ -119,7 +123,7 @@ class RecedingHorizonLaw:
             form_e=self.e_perp if self.e_perp is not None else np.array([-u[1], u[0]]),
             form_w=(rc.formation_distance_weight, rc.formation_orientation_weight, rc.formation_velocity_weight,
                     rc.formation_speed_weight),
-            v_nom=c.speed_nominal_mps, tail_steps=round(rc.tail_s / rc.tail_step_s), tail_step_s=rc.tail_step_s)
+            v_nom=c.speed_nominal_mps, tail_steps=self.tail_steps, tail_step_s=rc.tail_step_s)
 
     def _warm_start(self, t_s: float, p: Problem, team: list[Member]) -> np.ndarray:
         """The previous plan shifted by the steps since it was made (the last step repeated);
