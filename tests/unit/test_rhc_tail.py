@@ -120,3 +120,13 @@ def test_tail_out_of_range_is_a_config_error(rhc: dict[str, float], key: str) ->
     with pytest.raises(ConfigError) as err:
         load_mapping(ControlConfig, {"rhc": rhc}, "vehicle.yaml", "control")
     assert f"rhc.{key}" in str(err.value) and "vehicle.yaml" in str(err.value)
+
+
+def test_a_solve_won_by_the_turn_round_start_is_counted() -> None:
+    belief = SourceBelief(0.0, 0.0, (4.0, 0.0, 4.0))
+    law = RecedingHorizonLaw(ControlConfig(law="rhc", circulation="none"), NOISE, 0.02)
+    team = _circling([1, -1])
+    out = law.commands(0.0, belief, team)
+    assert out.events.get("rhc_turn_rounds", 0) == int(law.last_turned) == law.turned
+    assert law.last_result is not None and law.last_result.iterations <= law.rc.max_iterations
+

@@ -13,9 +13,18 @@ since; between solves every vehicle's command is read off the plan.
   (away from the source's path: ``e . (p_mean - x) > 0``) and kept.
 * Standoff and clearance are in the objective (``rhc_problem``), with the radii and
   clearances of ``vehicle.control.safety``; the safety filter still checks every command.
+* One sense of rotation: with the circulation field (``control.circulation: field``) its
+  term is in the cost. On the paper's cost alone (``none``) the estimation cost gets the
+  terminal tail of ``vehicle.control.rhc_tail`` (``rhc.tail_s``), and while a vehicle goes
+  round against the team, every ``rhc.turn_round_every``-th solve has a second SPG run from
+  the plan in which that vehicle turns round (``turn_round_starts``); the lower plan is
+  kept and counted (``rhc_turn_rounds``). A gradient step never crosses the endfire headings
+  between the two senses; the second start does, and the tail shows whether it pays.
+* SPG runs in the diagonally scaled decision of ``Problem.preconditioner``.
 * A solve that stops on its iteration budget returns its best plan (SPG's iterates are all
   feasible: the box is the projection) and is counted (``rhc_not_converged``); it never
-  takes more than its budget, so it never blocks the control period by more than that.
+  takes more than its budget (twice it with a turn-round start), so it never blocks the
+  control period by more than that.
 """
 
 from __future__ import annotations
@@ -63,7 +72,8 @@ class RecedingHorizonLaw:
         self.not_converged = 0
         self.last_result: spg.SpgResult | None = None
         self.last_alpha: float | None = None
-        self.turned = 0
+        self.turned = 0  # solves won by a turn-round start
+        self.last_turned = False
 
     # ------------------------------------------------------------------ phase
     def _update_mode(self, t_s: float, source: SourceBelief, team: list[Member]) -> None:
@@ -192,11 +202,13 @@ class RecedingHorizonLaw:
                         max_iter=self.rc.max_iterations, alpha0=self.last_alpha if warm else None)
         every = self.rc.turn_round_every
         cands = self.turn_round_starts(p, z0, source) if every > 0 and self.solves % every == 0 else []
+        self.last_turned = False
         if cands:
             f = [p.evaluate(c)[0] for c in cands]
             alt = spg.solve(fun, cands[int(np.argmin(f))] / D, lo / D, hi / D, tol=self.rc.tolerance,
                             max_iter=self.rc.max_iterations)
-            if alt.f < res.f:
+            self.last_turned = alt.f < res.f
+            if self.last_turned:
                 res = alt
                 self.turned += 1
         res.x = res.x * D
@@ -248,6 +260,8 @@ class RecedingHorizonLaw:
             if not res.converged:
                 self.not_converged += 1
                 events["rhc_not_converged"] = 1
+            if self.last_turned:
+                events["rhc_turn_rounds"] = 1
         k = min(self.rc.horizon_steps - 1, max(0, int((t_s - self.plan_t_s) / self.rc.step_s + 1e-9)))
         out: list[CommandPair] = []
         for m in team:
