@@ -208,6 +208,9 @@ class Scheduler:
                 # ticks k..j passed in cycles that ran nothing here: queued after every entry so far
                 p.seq = (self._seq, p.start_s + j * p.period_s, p.rank)
                 p.k = k = j + 1
+                if p.due_k is not None and p.due_k < k:  # due at a tick the clock jumped past (a late
+                    p.due_k = k  # host loop): the first tick from now on, never a deadline in the past
+                    self._polls_changed = True
             tick = p.start_s + k * p.period_s
             if tick <= last and not p.queued:
                 p.queued = True

@@ -179,3 +179,20 @@ def test_a_poll_whose_due_fails_runs_at_every_tick_and_is_reported() -> None:
     run([sched], clock, 2.0)
     assert runs == [0.0, 0.5, 1.0, 1.5, 2.0]
     assert sched.errors and "ZeroDivisionError" in sched.errors[0]
+
+
+def test_a_due_tick_the_clock_jumped_past_is_kept_for_the_next_tick() -> None:
+    """A host loop that wakes late (``run_due`` at a time past several ticks, one of them due):
+    the poll runs at the first tick after the jump, and the next deadline is never in the past."""
+    clock = SimClock(0.0)
+    runs: list[float] = []
+    dues = iter([0.35])
+    sched = Scheduler(Bus("x", clock), strict=True)
+    sched.poll(0.1, lambda: runs.append(clock.now_s()), "p", due=lambda: next(dues, float("inf")))
+    sched.run_due(0.0)
+    assert runs == [0.0] and sched.next_deadline_s() == 0.4  # due at 0.35: the tick at 0.4
+    clock.set(1.03)  # ticks 0.4 .. 1.0 passed unseen
+    sched.run_due(1.03)
+    assert sched.next_deadline_s() == 0.1 * 11  # the first tick after the jump, not the lost 0.4
+    run([sched], clock, 2.0)
+    assert runs == [0.0, 0.1 * 11]
