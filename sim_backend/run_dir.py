@@ -101,11 +101,16 @@ def write_text(path: Path, text: str, exit_status: int) -> None:
         raise OutputError(path, "cannot write", _reason(exc), exit_status) from None
 
 
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def write_scenario(out: Path, scenario: Scenario, command: str) -> Path:
     """``out/scenario.yaml``: the resolved scenario (seed, duration and team size as run)."""
     head = f"# the resolved scenario of this run ({command});\n# cotrack metrics DIR scores the run from it\n"
     path = out / SCENARIO_NAME
-    write_text(path, head + yaml.safe_dump(to_plain(scenario), sort_keys=False, width=100), EXIT_SETUP)
+    # libyaml's emitter where pyyaml has it: the same text (tested), a fifth of the CPU
+    text = yaml.dump(to_plain(scenario), Dumper=_DUMPER, sort_keys=False, width=100)
+    write_text(path, head + text, EXIT_SETUP)
     return path
 
 

@@ -16,7 +16,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from drivers.gcs_mavlink.link import endpoint_uri
 from sim_backend import run_dir
 from sim_backend.commands import SIM
 from sim_backend.family import family_mission, is_family
@@ -102,6 +101,8 @@ def _main(argv: list[str]) -> int:
         return config_error_exit(ConfigError("--pace", "pace", "a positive number (times real time)", a.pace))
     plan = None
     if a.telemetry is not None:
+        from drivers.gcs_mavlink.link import endpoint_uri  # only with --telemetry: start-up stays light
+
         try:
             endpoint_uri(a.telemetry)
         except ValueError as exc:
@@ -155,10 +156,10 @@ def _run(sc: Scenario, out: Path, a: argparse.Namespace, argv: list[str]) -> int
                "navigation": nav}
     run_dir.write_metrics(out, metrics)
     wall_s, log_path = res.wall_s, res.log_path
-    del res  # the mission's objects go before matplotlib comes (peak memory)
-    gc.collect()
+    del res
     figures: list[Path] = []
     if not a.no_plots:
+        gc.collect()  # the mission's objects go before matplotlib comes (peak memory)
         try:
             from sim_backend.plots import draw_run
 

@@ -169,8 +169,16 @@ def split_ci_trace(w: float, P: np.ndarray, h: np.ndarray, r_ind: float, r_dep: 
 
 def split_ci_weight(P: np.ndarray, h: np.ndarray, r_ind: float, r_dep: float) -> float:
     """The weight w in (0, 1) that minimizes :func:`split_ci_trace` (1.0: no update helps)."""
-    w = float(minimize_bounded(lambda w: split_ci_trace(w, P, h, r_ind, r_dep), 1e-4, 1.0 - 1e-6, xatol=1e-5)[0])
-    if not math.isfinite(w) or split_ci_trace(w, P, h, r_ind, r_dep) >= float(np.trace(P[POS, POS])):
+    # the terms of split_ci_trace that do not depend on w, computed once (the same floats, so the
+    # same trace to the bit): the minimizer's thirty evaluations are then plain-float arithmetic
+    ph = P @ h
+    hph, tr, pp = float(h @ ph), float(np.trace(P[POS, POS])), float(ph[POS] @ ph[POS])
+
+    def trace(w: float) -> float:
+        return tr / w - pp / (w * w * (hph / w + r_ind + r_dep / (1.0 - w)))
+
+    w = float(minimize_bounded(trace, 1e-4, 1.0 - 1e-6, xatol=1e-5)[0])
+    if not math.isfinite(w) or trace(w) >= tr:
         return 1.0
     return w
 

@@ -324,7 +324,7 @@ class ArrayEmulator:
         a = f_bb * t_a - f0 * r_a / cs
         b = f_bb / rate - f0 * (r_b - r_a) / (s * cs)
         cycles = b * self._sample_index(s) + a
-        np.remainder(cycles, 1.0, out=cycles)
+        cycles -= np.floor(cycles)  # the bits of np.remainder(cycles, 1.0), a tenth of its cost
         cycles *= 2.0 * np.pi
         cycles += self._phase0
         x = np.empty(cycles.shape, np.complex128)
