@@ -273,17 +273,31 @@ class ArrayEmulator:
 
     def _ranges(self, t_s: float) -> np.ndarray | None:
         """Range from the source to each element at ``t_s``, m (geometry interpolated, held at the ends)."""
+        pair = self._range_pair(t_s, t_s)
+        return None if pair is None else pair[0]
+
+    def _geometry_at(self, t_s: float) -> tuple[float, float, float, float, float]:
+        """Front element (n, e), axis heading and source (n, e) at ``t_s``, interpolated between the
+        snapshots around it (held at the ends); ``_snaps`` is not empty."""
         snaps = self._snaps
-        if not snaps:
-            return None
         i = 1
         while i < len(snaps) - 1 and snaps[i][0] < t_s:
             i += 1
         a, b = snaps[i - 1] if len(snaps) > 1 else snaps[0], snaps[i] if len(snaps) > 1 else snaps[0]
         w = 0.0 if b[0] <= a[0] else min(max((t_s - a[0]) / (b[0] - a[0]), 0.0), 1.0)
-        fn, fe, axis, sn, se = (a[k] + w * (b[k] - a[k]) for k in range(1, 6))
+        return (a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3]),
+                a[4] + w * (b[4] - a[4]), a[5] + w * (b[5] - a[5]))
+
+    def _range_pair(self, t_a: float, t_b: float) -> np.ndarray | None:
+        """(2, C): :meth:`_ranges` at ``t_a`` and at ``t_b``, in one numpy pass (the same floats)."""
+        if not self._snaps:
+            return None
+        fn_a, fe_a, ax_a, sn_a, se_a = self._geometry_at(t_a)
+        fn_b, fe_b, ax_b, sn_b, se_b = self._geometry_at(t_b)
         m = self._offsets_m
-        return np.hypot(sn - (fn - m * math.cos(axis)), se - (fe - m * math.sin(axis)))
+        dn = np.array([[sn_a], [sn_b]]) - (np.array([[fn_a], [fn_b]]) - m * np.array([[math.cos(ax_a)], [math.cos(ax_b)]]))
+        de = np.array([[se_a], [se_b]]) - (np.array([[fe_a], [fe_b]]) - m * np.array([[math.sin(ax_a)], [math.sin(ax_b)]]))
+        return np.hypot(dn, de)
 
     # ------------------------------------------------------------------ data
     def step(self, t_s: float) -> int:
@@ -306,10 +320,11 @@ class ArrayEmulator:
         gain = 10.0 ** (self.gain_db / 20.0)
         if self.faults.silent:
             return np.zeros((s, geo.elements), dtype=np.complex128)
-        r_a, r_b = self._ranges(t_a), self._ranges(t_a + s / rate)
-        if r_a is None or r_b is None:
+        pair = self._range_pair(t_a, t_a + s / rate)
+        if pair is None:
             noise = self.rng.standard_normal((s, geo.elements, 2)) * (noise_rms / math.sqrt(2.0))
             return noise.view(np.complex128)[..., 0] * gain
+        r_a, r_b = pair[0], pair[1]
         snr_db = self.snr_law(float(r_a[0]))
         if c.source == "noise":
             scene = SignalScene(tone_hz=c.tone_hz, lo_hz=self.lo_hz, rate_hz=rate,
@@ -320,21 +335,27 @@ class ArrayEmulator:
                               self.rng).iq
         # the phase of element m is linear in the sample index n within a datagram (the range is
         # interpolated linearly): cycles = a_m + b_m n, computed in place, reduced modulo 1 cycle
+        # (floor: the bits of np.remainder(cycles, 1.0), a tenth of its cost)
         f_bb, f0, cs = c.tone_hz - self.lo_hz, c.tone_hz, geo.sound_speed_mps
         a = f_bb * t_a - f0 * r_a / cs
         b = f_bb / rate - f0 * (r_b - r_a) / (s * cs)
         cycles = b * self._sample_index(s) + a
-        cycles -= np.floor(cycles)  # the bits of np.remainder(cycles, 1.0), a tenth of its cost
+        cycles -= np.floor(cycles)
         cycles *= 2.0 * np.pi
         cycles += self._phase0
-        x = np.empty(cycles.shape, np.complex128)
-        np.cos(cycles, out=x.real)
-        np.sin(cycles, out=x.imag)
-        x *= c.noise_rms_fs * 10.0 ** (snr_db / 20.0) * gain
-        nz = self.rng.standard_normal((s, geo.elements, 2)).view(np.complex128)[..., 0]
-        nz *= noise_rms / math.sqrt(2.0) * gain
-        x += nz
-        return x
+        # x = amp (cos + j sin) + noise, built on the (S, C, 2) [I, Q] floats of the noise draw: the
+        # same products and sums as in complex arithmetic (a real scale times a complex is exact
+        # per component), without a complex temporary
+        x = self.rng.standard_normal((s, geo.elements, 2))
+        x *= noise_rms / math.sqrt(2.0) * gain
+        amp = c.noise_rms_fs * 10.0 ** (snr_db / 20.0) * gain
+        tone = np.cos(cycles)
+        tone *= amp
+        x[..., 0] += tone
+        np.sin(cycles, out=tone)
+        tone *= amp
+        x[..., 1] += tone
+        return x.view(np.complex128)[..., 0]
 
     def _sample_index(self, s: int) -> np.ndarray:
         """``[[0], [1], ..., [s - 1]]`` (float), cached per datagram length."""
