@@ -18,6 +18,7 @@ holds; unusable records are skipped.
 
 from __future__ import annotations
 
+import gc
 import math
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -278,4 +279,7 @@ def draw_run(run_dir: Path, report: LogReport | None = None) -> list[Path]:
         path = run_dir / fname
         fig.savefig(path, dpi=120)
         out.append(path)
+        fig.clear()  # the figure's artists and its canvas go before the next one is drawn (peak memory)
+        del fig
+        gc.collect()
     return out

@@ -68,8 +68,14 @@ def encode_values(sentence_id: str, values: Sequence[Any], codecs: Sequence[Fiel
 # --------------------------------------------------------------------------- typed sentence base
 
 
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}  # per sentence class (every sentence read or written asks)
+
+
 def _value_field_names(cls: type[Sentence]) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls) if f.name != "checksum_present")
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls) if f.name != "checksum_present")
+    return names
 
 
 @dataclass(frozen=True)
@@ -90,10 +96,9 @@ class Sentence:
     @classmethod
     def from_fields(cls, values: Sequence[str], *, checksum_present: bool = True) -> Self:
         """Build from the trimmed fields after the ID, by ``LAYOUT``."""
-        names = _value_field_names(cls)
         required = sum(1 for c in cls.LAYOUT if not c.optional)
         check_field_count(cls.SENTENCE_ID, values, required, len(cls.LAYOUT))
-        decoded = decode_named(cls.SENTENCE_ID, values, 0, list(zip(names, cls.LAYOUT)))
+        decoded = decode_named(cls.SENTENCE_ID, values, 0, list(zip(_value_field_names(cls), cls.LAYOUT)))
         return cls(**decoded, checksum_present=checksum_present)
 
     def to_fields(self) -> list[str]:
