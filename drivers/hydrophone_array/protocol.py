@@ -200,10 +200,11 @@ class ArrayDatagram:
         return self.gain_cdb / 100.0
 
 
-def quantize_int16(iq: npt.ArrayLike) -> tuple[npt.NDArray[np.int16], bool]:
+def quantize_int16(iq: npt.ArrayLike, dtype: str = "=i2") -> tuple[npt.NDArray[np.int16], bool]:
     """Full-scale complex samples (S, C) -> int16 counts (S, C, 2) [I, Q] and a clipped flag.
 
-    Rounds to nearest (``round(x * 32768)``) and saturates to [-32768, 32767]."""
+    Rounds to nearest (``round(x * 32768)``) and saturates to [-32768, 32767]; ``dtype`` the
+    counts' byte order (``">i2"``: the wire's, in the one conversion)."""
     z = np.asarray(iq)
     if z.ndim != 2:
         raise ValueError(f"samples must be (S, C), got shape {z.shape}")
@@ -216,7 +217,7 @@ def quantize_int16(iq: npt.ArrayLike) -> tuple[npt.NDArray[np.int16], bool]:
     clipped = hi > 32767.0 or lo < -32768.0
     if clipped:
         np.clip(scaled, -32768.0, 32767.0, out=scaled)
-    return scaled.astype(np.int16), clipped
+    return scaled.astype(dtype), clipped
 
 
 def encode_datagram(d: ArrayDatagram) -> bytes:
@@ -228,8 +229,8 @@ def encode_datagram(d: ArrayDatagram) -> bytes:
         raise ValueError(f"samples must be (S, C) with 1 <= S <= 65535, 1 <= C <= 255; got {iq.shape}")
     flags = d.flags
     if fmt is SampleFormat.INT16:
-        counts, clipped = quantize_int16(iq)
-        payload = counts.astype(">i2").tobytes()
+        counts, clipped = quantize_int16(iq, ">i2")
+        payload = counts.tobytes()
         flags |= DataFlags.CLIPPED if clipped else 0
     else:
         f = np.ascontiguousarray(iq, dtype=np.complex64).view(np.float32)

@@ -294,9 +294,11 @@ class ArrayEmulator:
             return None
         fn_a, fe_a, ax_a, sn_a, se_a = self._geometry_at(t_a)
         fn_b, fe_b, ax_b, sn_b, se_b = self._geometry_at(t_b)
+        g = np.array([[fn_a, fe_a, math.cos(ax_a), math.sin(ax_a), sn_a, se_a],
+                      [fn_b, fe_b, math.cos(ax_b), math.sin(ax_b), sn_b, se_b]])
         m = self._offsets_m
-        dn = np.array([[sn_a], [sn_b]]) - (np.array([[fn_a], [fn_b]]) - m * np.array([[math.cos(ax_a)], [math.cos(ax_b)]]))
-        de = np.array([[se_a], [se_b]]) - (np.array([[fe_a], [fe_b]]) - m * np.array([[math.sin(ax_a)], [math.sin(ax_b)]]))
+        dn = g[:, 4:5] - (g[:, 0:1] - m * g[:, 2:3])
+        de = g[:, 5:6] - (g[:, 1:2] - m * g[:, 3:4])
         return np.hypot(dn, de)
 
     # ------------------------------------------------------------------ data
@@ -339,7 +341,8 @@ class ArrayEmulator:
         f_bb, f0, cs = c.tone_hz - self.lo_hz, c.tone_hz, geo.sound_speed_mps
         a = f_bb * t_a - f0 * r_a / cs
         b = f_bb / rate - f0 * (r_b - r_a) / (s * cs)
-        cycles = b * self._sample_index(s) + a
+        cycles = np.multiply(self._sample_index(s, geo.elements), b)
+        cycles += a
         cycles -= np.floor(cycles)
         cycles *= 2.0 * np.pi
         cycles += self._phase0
@@ -357,11 +360,12 @@ class ArrayEmulator:
         x[..., 1] += tone
         return x.view(np.complex128)[..., 0]
 
-    def _sample_index(self, s: int) -> np.ndarray:
-        """``[[0], [1], ..., [s - 1]]`` (float), cached per datagram length."""
+    def _sample_index(self, s: int, channels: int) -> np.ndarray:
+        """``n`` for sample n of every channel, (S, C) float, cached per datagram shape (a product of
+        two (S, C) arrays costs less than a broadcast one, with the same floats)."""
         col = self._index_col
-        if col is None or col.shape[0] != s:
-            col = self._index_col = np.arange(s, dtype=np.float64)[:, None]
+        if col is None or col.shape != (s, channels):
+            col = self._index_col = np.repeat(np.arange(s, dtype=np.float64)[:, None], channels, axis=1)
         return col
 
     def _send_one(self, t_a: float) -> None:
