@@ -121,8 +121,10 @@ class Problem:
         alike): a turn early in the plan moves every later state, so the cost is stiffer in
         it. ``D = 1/sqrt(H - j)`` for the turn rate of step j (1 for the last step), and
         ``1/sqrt(H)`` for every speed (a speed moves the later states along the track only).
-        About 20 % fewer evaluations per warm solve at the same objective than unscaled
-        (``cotrack benchmark rhc``)."""
+        ``cotrack benchmark rhc``, 20 iterations: on the tail's cost (no field) 24 evaluations
+        per warm solve against 29 unscaled at the same objective; with the field, 29 against 30
+        at N = 2, and at N = 4 60 % of the solves meet the tolerance (in the scaled variables)
+        within 7 iterations, at a larger gap to the best objective."""
         if self._precond is None:
             H = self.H
             d_w = 1.0 / np.sqrt(H - np.arange(H))
