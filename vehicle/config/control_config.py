@@ -28,6 +28,16 @@ class RhcConfig:
     estimation: str = param("information", choices=("information", "paper"),
                             help="information: predicted posterior information (math.md 5.1); "
                                  "paper: c1 det U^-1 per step, c2 det U^-1 at the end (paper eqs. 10-11)")
+    tail_s: float = param(60.0, unit="s", lo=0.0, hi=3600.0,
+                          help="terminal tail of the estimation cost: beyond the horizon each vehicle holds its "
+                               "range, heading to the line of sight and speed about the source this long "
+                               "(vehicle/control/rhc_tail.py); 0: none. Only with circulation: none (with the "
+                               "field, the field sets the sense of rotation)")
+    tail_step_s: float = param(10.0, unit="s", lo=0.1, hi=600.0, help="... sampled this often")
+    turn_round_every: int = param(1, lo=0, hi=1000,
+                                  help="while a vehicle goes round against the team, every this many solves a "
+                                       "second solve starts from the plan in which it turns round; the lower plan is "
+                                       "kept; 0: never. Only with the tail (circulation: none)")
     c1: float = param(1.0, lo=0.0, hi=1e6, help="weight of the stage estimation cost")
     c2: float = param(1.0, lo=0.0, hi=1e6, help="weight of the terminal estimation cost")
     standoff_weight: float = param(20.0, lo=0.0, hi=1e6, help="weight of the standoff penalty per step")
@@ -113,4 +123,7 @@ class ControlConfig:
         if self.rhc.replan_s > self.rhc.horizon_steps * self.rhc.step_s:
             return ("rhc.replan_s", f"at most the horizon, {self.rhc.horizon_steps * self.rhc.step_s:g} s",
                     self.rhc.replan_s)
+        if 0.0 < self.rhc.tail_s < self.rhc.tail_step_s:
+            return ("rhc.tail_step_s", f"at most tail_s = {self.rhc.tail_s:g} (or tail_s: 0 for no tail)",
+                    self.rhc.tail_step_s)
         return None

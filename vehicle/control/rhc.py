@@ -13,9 +13,18 @@ since; between solves every vehicle's command is read off the plan.
   (away from the source's path: ``e . (p_mean - x) > 0``) and kept.
 * Standoff and clearance are in the objective (``rhc_problem``), with the radii and
   clearances of ``vehicle.control.safety``; the safety filter still checks every command.
+* One sense of rotation: with the circulation field (``control.circulation: field``) its
+  term is in the cost. On the paper's cost alone (``none``) the estimation cost gets the
+  terminal tail of ``vehicle.control.rhc_tail`` (``rhc.tail_s``), and while a vehicle goes
+  round against the team, every ``rhc.turn_round_every``-th solve has a second SPG run from
+  the plan in which that vehicle turns round (``turn_round_starts``); the lower plan is
+  kept and counted (``rhc_turn_rounds``). A gradient step never crosses the endfire headings
+  between the two senses; the second start does, and the tail shows whether it pays.
+* SPG runs in the diagonally scaled decision of ``Problem.preconditioner``.
 * A solve that stops on its iteration budget returns its best plan (SPG's iterates are all
   feasible: the box is the projection) and is counted (``rhc_not_converged``); it never
-  takes more than its budget, so it never blocks the control period by more than that.
+  takes more than its budget (twice it with a turn-round start), so it never blocks the
+  control period by more than that.
 """
 
 from __future__ import annotations
@@ -47,6 +56,10 @@ class RecedingHorizonLaw:
         self.q_rw = process_noise_m2_per_s
         self.c_f = circulation_weight(noise) if cfg.circulation == "field" else 0.0
         self.sense = 1 if cfg.rotation == "clockwise" else -1
+        # the tail and the turn-round start give the team one sense of rotation on the paper's
+        # cost alone; with the circulation field, the field sets the sense (and a second start
+        # that a teammate's copy of the plan may not take only makes the plan less predictable)
+        self.tail_steps = round(self.rc.tail_s / self.rc.tail_step_s) if self.c_f == 0.0 else 0
         self.t_start: float | None = None
         self.mode = "estimation"
         self.switch_reason = ""
@@ -59,6 +72,8 @@ class RecedingHorizonLaw:
         self.not_converged = 0
         self.last_result: spg.SpgResult | None = None
         self.last_alpha: float | None = None
+        self.turned = 0  # solves won by a turn-round start
+        self.last_turned = False
 
     # ------------------------------------------------------------------ phase
     def _update_mode(self, t_s: float, source: SourceBelief, team: list[Member]) -> None:
@@ -118,7 +133,7 @@ class RecedingHorizonLaw:
             form_e=self.e_perp if self.e_perp is not None else np.array([-u[1], u[0]]),
             form_w=(rc.formation_distance_weight, rc.formation_orientation_weight, rc.formation_velocity_weight,
                     rc.formation_speed_weight),
-            v_nom=c.speed_nominal_mps)
+            v_nom=c.speed_nominal_mps, tail_steps=self.tail_steps, tail_step_s=rc.tail_step_s)
 
     def _warm_start(self, t_s: float, p: Problem, team: list[Member]) -> np.ndarray:
         """The previous plan shifted by the steps since it was made (the last step repeated);
@@ -136,6 +151,34 @@ class RecedingHorizonLaw:
             v[i, H - k:], w[i, H - k:] = ov[-1], ow[-1]
         return p.scaled(v, w)
 
+    def turn_round_starts(self, p: Problem, z: np.ndarray, source: SourceBelief) -> list[np.ndarray]:
+        """Besides the warm start, one start per vehicle going round the source against the
+        rest of the team (both, for two in opposite senses; none when the team goes round in
+        one sense): that vehicle turns outward at the full rate for half a turn, then circles
+        the other way, the others keep the warm start. A gradient step never crosses the
+        endfire headings in between; from here the solve sees whether the other sense pays
+        (over the horizon and its tail)."""
+        if self.mode != "estimation" or p.tail_steps <= 0 or p.N < 2:
+            return []
+        senses, ranges = [], []
+        for i in range(p.N):
+            dn, de = p.q0[i, 0] - source.north_m, p.q0[i, 1] - source.east_m
+            beta = p.q0[i, 2] - math.atan2(de, dn)  # heading from the outward radial
+            senses.append(1 if math.sin(beta) >= 0.0 else -1)  # +1: going round clockwise (phi growing)
+            ranges.append(max(math.hypot(dn, de), 1.0))
+        total = sum(senses)
+        odd = [i for i in range(p.N) if total == 0 or senses[i] * total < 0]
+        v, w = p.controls(z)
+        steps = min(p.H, math.ceil(math.pi / (p.w_max * p.T)))
+        out = []
+        for i in odd:
+            vi, wi = v.copy(), w.copy()
+            vi[i, :] = self.cfg.speed_nominal_mps
+            wi[i, :steps] = -senses[i] * p.w_max
+            wi[i, steps:] = -senses[i] * self.cfg.speed_nominal_mps / ranges[i]
+            out.append(p.scaled(vi, wi))
+        return out
+
     def _needs_solve(self, t_s: float, team: list[Member]) -> bool:
         if not self.plan or any(m.vehicle_id not in self.plan for m in team):
             return True
@@ -152,8 +195,23 @@ class RecedingHorizonLaw:
         p = self.problem(source, team)
         lo, hi = p.bounds()
         warm = bool(self.plan) and all(m.vehicle_id in self.plan for m in team)
-        res = spg.solve(p.evaluate, self._warm_start(t_s, p, team), lo, hi, tol=self.rc.tolerance,
+        z0 = self._warm_start(t_s, p, team)
+        D = p.preconditioner()
+        fun = _scaled(p.evaluate, D)
+        res = spg.solve(fun, z0 / D, lo / D, hi / D, tol=self.rc.tolerance,
                         max_iter=self.rc.max_iterations, alpha0=self.last_alpha if warm else None)
+        every = self.rc.turn_round_every
+        cands = self.turn_round_starts(p, z0, source) if every > 0 and self.solves % every == 0 else []
+        self.last_turned = False
+        if cands:
+            f = [p.evaluate(c)[0] for c in cands]
+            alt = spg.solve(fun, cands[int(np.argmin(f))] / D, lo / D, hi / D, tol=self.rc.tolerance,
+                            max_iter=self.rc.max_iterations)
+            self.last_turned = alt.f < res.f
+            if self.last_turned:
+                res = alt
+                self.turned += 1
+        res.x = res.x * D
         self.last_alpha = res.alpha
         v, w = p.controls(res.x)
         self.plan = {m.vehicle_id: (v[i].copy(), w[i].copy()) for i, m in enumerate(team)}
@@ -202,6 +260,8 @@ class RecedingHorizonLaw:
             if not res.converged:
                 self.not_converged += 1
                 events["rhc_not_converged"] = 1
+            if self.last_turned:
+                events["rhc_turn_rounds"] = 1
         k = min(self.rc.horizon_steps - 1, max(0, int((t_s - self.plan_t_s) / self.rc.step_s + 1e-9)))
         out: list[CommandPair] = []
         for m in team:
@@ -211,6 +271,14 @@ class RecedingHorizonLaw:
         ln_j = Information(sensor_terms(source.north_m, source.east_m, poses, self.settings), self.cfg.prior_std_m).ln_j
         pg = self.last_result.pg_inf if self.last_result is not None else math.nan
         return LawOutput(out, ln_j, 0.0, pg, events, self.mode)
+
+
+def _scaled(fun: spg.Objective, D: np.ndarray) -> spg.Objective:
+    """``fun`` in the variables ``y = z / D`` (the box scales with them)."""
+    def f(y: np.ndarray) -> tuple[float, np.ndarray]:
+        v, g = fun(y * D)
+        return v, g * D
+    return f
 
 
 def _largest_std(cov: tuple[float, float, float]) -> float:
