@@ -172,6 +172,7 @@ class VehicleNode:
                 self.observer.init_copy(j, reported, rx.stamp_s)
             self.observer.correct(j, reported, rx.stamp_s, now, *cur)
             self.teammate_tracking[j] = bool(p.flags & sp.FLAG_TRACKING)
+            self.observer.note_tracking(j, bool(p.flags & sp.FLAG_TRACKING), rx.stamp_s)
             if p.flags & sp.FLAG_ESTIMATE_VALID:
                 vn, cne, ve = p.source_cov
                 x = [p.source_north_m, p.source_east_m]

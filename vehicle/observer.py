@@ -27,6 +27,7 @@ Ranges belong in the navigation filter; the ``range`` topic is still published a
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -48,6 +49,8 @@ class Copy:
     std_t_s: float = 0.0
     growth_mps: float = 0.0  # growth rate of that std
     controls: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t_s, speed, yaw rate)
+    tracking: bool = False  # the teammate's last packet said it flies the law on a track
+    tracking_since_s: float = -math.inf  # stamp of the first packet of that track
 
 
 class TeamObserver:
@@ -61,15 +64,39 @@ class TeamObserver:
         self.copies[vehicle_id] = Copy(vehicle_id, state, t_s, None, self.cfg.copy_std_m, t_s,
                                        self.cfg.copy_std_growth_mps)
 
+    def note_tracking(self, vehicle_id: int, tracking: bool, stamp_s: float) -> None:
+        """Teammate ``vehicle_id``'s packet stamped ``stamp_s`` said whether it flies the law on a track."""
+        c = self.copies[vehicle_id]
+        if tracking and not c.tracking:
+            c.tracking_since_s = stamp_s
+        c.tracking = tracking
+
+    def unpredictable(self, vehicle_id: int, t_s: float) -> bool:
+        """Whether the teammate may turn at any moment where this vehicle cannot predict it: last
+        reported in transit or search (a first bearing turns it onto its circle, unknown here until
+        its next packet), or on a track younger than ``young_track_s`` (its law on a fresh estimate
+        that every bearing moves)."""
+        c = self.copies[vehicle_id]
+        return not c.tracking or t_s - c.tracking_since_s < self.cfg.young_track_s
+
     def pos_std_m(self, vehicle_id: int, t_s: float) -> float:
         """Position std of the copy at ``t_s``, m: ``copy_std_m`` at the last packet's stamp,
-        growing linearly with the time since."""
+        growing linearly with the time since; for an unpredictable teammate at least at
+        ``unpredictable_growth_mps`` (module doc)."""
         c = self.copies[vehicle_id]
-        return c.std_m + c.growth_mps * max(0.0, t_s - c.std_t_s)
+        std = c.std_m + c.growth_mps * max(0.0, t_s - c.std_t_s)
+        if self.unpredictable(vehicle_id, t_s):
+            since = c.std_t_s if c.last_packet_t_s is None else c.last_packet_t_s
+            std = max(std, self.cfg.copy_std_m + self.cfg.unpredictable_growth_mps * max(0.0, t_s - since))
+        return std
 
-    def growth_mps(self, vehicle_id: int) -> float:
-        """How fast that std grows now, m/s."""
-        return self.copies[vehicle_id].growth_mps
+    def growth_mps(self, vehicle_id: int, t_s: float | None = None) -> float:
+        """How fast that std grows now (at ``t_s``, when given: an unpredictable teammate's grows
+        at least at ``unpredictable_growth_mps``), m/s."""
+        g = self.copies[vehicle_id].growth_mps
+        if t_s is not None and self.unpredictable(vehicle_id, t_s):
+            g = max(g, self.cfg.unpredictable_growth_mps)
+        return g
 
     def advance(self, vehicle_id: int, speed_cmd: float, yaw_rate_cmd: float, t_s: float, duration_s: float,
                 current_n: float = 0.0, current_e: float = 0.0) -> None:

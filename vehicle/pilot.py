@@ -97,6 +97,7 @@ class Pilot:
         self.self_copy_t_s = -math.inf  # stamp of the last packet sent
         self.sent_estimate: TeammateEstimate | None = None
         self.sent_tracking = False
+        self.sent_tracking_since_s = -math.inf  # stamp of the first sent packet of the present track
 
     def _count(self, key: str, n: int = 1) -> None:
         if n:
@@ -106,6 +107,8 @@ class Pilot:
         """A state packet left (``vehicle.node``): the teammates' copies of this vehicle restart from it."""
         self.self_copy = state
         self.self_copy_t_s = t_s
+        if tracking and not self.sent_tracking:
+            self.sent_tracking_since_s = t_s
         self.sent_tracking = tracking
         self.sent_estimate = estimate
 
@@ -189,7 +192,7 @@ class Pilot:
             own_std = math.hypot(nav.pos_std_m, self._jump_std_m(now))
             team = [Member(cfg.id, own, own_std)]
             team += [Member(j, self.observer.copies[j].state, own_std, self.observer.pos_std_m(j, now),
-                            self.observer.growth_mps(j)) for j in ids[1:]]
+                            self.observer.growth_mps(j, now)) for j in ids[1:]]
         cmds: dict[int, CommandPair] = {}
         belief = self._belief()
         which = [0]
@@ -253,8 +256,10 @@ class Pilot:
         oc = self.cfg.observer
         assert self.self_copy is not None
         age = max(0.0, now - self.self_copy_t_s)
-        me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + oc.copy_std_growth_mps * age,
-                    oc.copy_std_growth_mps)
+        growth = oc.copy_std_growth_mps  # as the teammates' observers grow it (vehicle.observer)
+        if not self.sent_tracking or now - self.sent_tracking_since_s < oc.young_track_s:
+            growth = max(growth, oc.unpredictable_growth_mps)
+        me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + growth * age, growth)
         view = [me, *team[1:]]
         sent = self._sent_belief(now)
         predict = getattr(self.law, "command_of", None)

@@ -142,6 +142,14 @@ class ObserverConfig:
                                             "learns a larger one from the packets)")
     copy_std_growth_max_mps: float = param(0.4, unit="m/s", lo=0.0, hi=10.0,
                                            help="most growth of that std the observer learns")
+    unpredictable_growth_mps: float = param(
+        1.5, unit="m/s", lo=0.0, hi=10.0,
+        help="least growth of the std of a copy whose teammate may turn at any moment where this vehicle cannot "
+             "predict it: last reported in transit or search (its first bearing turns it onto its circle) or tracking "
+             "for less than young_track_s (its law on a fresh estimate); about the vehicles' top speed")
+    young_track_s: float = param(120.0, unit="s", lo=0.0, hi=3600.0,
+                                 help="a teammate's track is this long unpredictable after it first reports tracking "
+                                      "(the turn from the detection edge onto the circle)")
 
 
 @dataclass(frozen=True)
