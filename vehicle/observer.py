@@ -20,6 +20,15 @@ wider margin for a while; the bound keeps a run of surprises from growing the ma
 what the team can fly with). The control law keeps its
 clearance from the copy inflated by that std (``vehicle.control.safety``).
 
+That rate is learnt while the teammate's commands are predictable. A teammate may also turn
+where nobody here can predict it: one last reported in transit or search turns onto its
+circle at its first bearing, unknown here until its next packet, and one on a track younger
+than ``young_track_s`` flies its law on a fresh estimate that every bearing moves (about the
+turn from the detection edge onto the circle). Such a copy's std grows at least at
+``unpredictable_growth_mps``, about the vehicles' top speed: the clearance misses of family
+seeds 5001-5100 (0.1-9.6 m) all came within 100 s of a first bearing, from copies 30-200 m
+off while their learnt stds were 10-70 m.
+
 OWTT ranges are not used here: with ``gamma_o = 1`` the next control step reset the copy
 from the same packet, so a range step on the copy changed nothing (issue 7, item 11).
 Ranges belong in the navigation filter; the ``range`` topic is still published and logged.

@@ -17,8 +17,10 @@ packets, the pair 2.8 m apart). So the pilot keeps a *self-copy*: its state as i
 packet gave it, moved each control period with the command the teammates compute for it from
 that packet (its reported phase: the law on the estimate it sent, or its transit or search; then
 the safety filter), as the observer moves their copies. The commands predicted for the
-teammates (law and filter) see this vehicle where its self-copy is, with the copy's std: the
-teammate swerves from where it believes this vehicle to be, and this vehicle plans against that.
+teammates (law and filter) see this vehicle where its self-copy is, with the copy's std (grown
+as the teammates' observers grow it: at least ``observer.unpredictable_growth_mps`` while the
+last packet sent said transit or search, or a track younger than ``observer.young_track_s``):
+the teammate swerves from where it believes this vehicle to be, and this vehicle plans against that.
 
 **Frame shifts.** The source estimate and the copies are made in the vehicle's own
 navigation frame. When a resurfacing corrects the drift of the navigation solution by Delta
