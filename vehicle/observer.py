@@ -24,8 +24,9 @@ That rate is learnt while the teammate's commands are predictable. A teammate ma
 where nobody here can predict it: one last reported in transit or search turns onto its
 circle at its first bearing, unknown here until its next packet, and one on a track younger
 than ``young_track_s`` flies its law on a fresh estimate that every bearing moves (about the
-turn from the detection edge onto the circle). Such a copy's std grows at least at
-``unpredictable_growth_mps``, about the vehicles' top speed: the clearance misses of family
+turn from the detection edge onto the circle). For such a copy the safety filter
+keeps clear with a std grown at least at ``unpredictable_growth_mps``, about the vehicles' top
+speed (``guard_std_m``; the laws plan with the learnt one, which shapes their geometry): the clearance misses of family
 seeds 5001-5100 (0.1-9.6 m) all came within 100 s of a first bearing, from copies 30-200 m
 off while their learnt stds were 10-70 m.
 
@@ -90,20 +91,29 @@ class TeamObserver:
 
     def pos_std_m(self, vehicle_id: int, t_s: float) -> float:
         """Position std of the copy at ``t_s``, m: ``copy_std_m`` at the last packet's stamp,
-        growing linearly with the time since; for an unpredictable teammate at least at
-        ``unpredictable_growth_mps`` (module doc)."""
+        growing linearly with the time since at the learnt rate (the laws plan with it)."""
         c = self.copies[vehicle_id]
-        std = c.std_m + c.growth_mps * max(0.0, t_s - c.std_t_s)
+        return c.std_m + c.growth_mps * max(0.0, t_s - c.std_t_s)
+
+    def growth_mps(self, vehicle_id: int) -> float:
+        """How fast that std grows now, m/s."""
+        return self.copies[vehicle_id].growth_mps
+
+    def guard_std_m(self, vehicle_id: int, t_s: float) -> float:
+        """The std the safety filter keeps clear with, m: :meth:`pos_std_m`, and for an
+        unpredictable teammate at least ``copy_std_m`` grown at ``unpredictable_growth_mps``
+        since its last packet (module doc)."""
+        c = self.copies[vehicle_id]
+        std = self.pos_std_m(vehicle_id, t_s)
         if self.unpredictable(vehicle_id, t_s):
             since = c.std_t_s if c.last_packet_t_s is None else c.last_packet_t_s
             std = max(std, self.cfg.copy_std_m + self.cfg.unpredictable_growth_mps * max(0.0, t_s - since))
         return std
 
-    def growth_mps(self, vehicle_id: int, t_s: float | None = None) -> float:
-        """How fast that std grows now (at ``t_s``, when given: an unpredictable teammate's grows
-        at least at ``unpredictable_growth_mps``), m/s."""
+    def guard_growth_mps(self, vehicle_id: int, t_s: float) -> float:
+        """How fast that std grows at ``t_s``, m/s."""
         g = self.copies[vehicle_id].growth_mps
-        if t_s is not None and self.unpredictable(vehicle_id, t_s):
+        if self.unpredictable(vehicle_id, t_s):
             g = max(g, self.cfg.unpredictable_growth_mps)
         return g
 

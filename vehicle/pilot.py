@@ -17,8 +17,8 @@ packets, the pair 2.8 m apart). So the pilot keeps a *self-copy*: its state as i
 packet gave it, moved each control period with the command the teammates compute for it from
 that packet (its reported phase: the law on the estimate it sent, or its transit or search; then
 the safety filter), as the observer moves their copies. The commands predicted for the
-teammates (law and filter) see this vehicle where its self-copy is, with the copy's std (grown
-as the teammates' observers grow it: at least ``observer.unpredictable_growth_mps`` while the
+teammates (law and filter) see this vehicle where its self-copy is, with the copy's std (for
+their safety filters grown as the teammates' observers grow it: at least ``observer.unpredictable_growth_mps`` while the
 last packet sent said transit or search, or a track younger than ``observer.young_track_s``):
 the teammate swerves from where it believes this vehicle to be, and this vehicle plans against that.
 
@@ -189,12 +189,17 @@ class Pilot:
         ids = [cfg.id, *sorted(self.observer.copies)]
         cur = (nav.current_north_mps, nav.current_east_mps) if nav is not None else (0.0, 0.0)
         team: list[Member] = []
+        guard: list[Member] = []
         if nav is not None:
             own: State = (nav.north_m, nav.east_m, nav.heading_rad, nav.speed_mps, nav.yaw_rate_rad_s)
             own_std = math.hypot(nav.pos_std_m, self._jump_std_m(now))
             team = [Member(cfg.id, own, own_std)]
             team += [Member(j, self.observer.copies[j].state, own_std, self.observer.pos_std_m(j, now),
-                            self.observer.growth_mps(j, now)) for j in ids[1:]]
+                            self.observer.growth_mps(j)) for j in ids[1:]]
+        # the safety filter keeps clear of the copies with the stds that count unpredictable turns
+        guard = [team[0], *(replace(m, copy_std_m=self.observer.guard_std_m(m.vehicle_id, now),
+                                    copy_growth_mps=self.observer.guard_growth_mps(m.vehicle_id, now))
+                            for m in team[1:])]
         cmds: dict[int, CommandPair] = {}
         belief = self._belief()
         which = [0]
@@ -224,9 +229,10 @@ class Pilot:
         if team:
             # the teammates' commands as they compute them: around this vehicle's self-copy (the
             # module doc; not with a receding-horizon plan, whose paths start at the own state)
-            view, view_cmds = team, list(law_cmds)
+            view, view_guard, view_cmds = team, guard, list(law_cmds)
             if paths is None and self.self_copy is not None:
-                view, self_cmd = self._self_copy_view(now, team, law_cmds, belief, cur, bool(resolved))
+                view, view_guard, self_cmd = self._self_copy_view(now, team, guard, law_cmds, belief, cur,
+                                                                  bool(resolved))
                 view_cmds[0] = self_cmd
             predicted = list(law_cmds)
             for k in which[1:]:  # a teammate: its law and its filter on its own estimate, where known
@@ -235,10 +241,10 @@ class Pilot:
                     predict = getattr(self.law, "command_of", None)
                     if predict is not None:
                         view_cmds[k] = predict(now, mate_belief, view, k)
-                predicted[k] = filter_commands(cfg.control, mate_belief, view, view_cmds, [k], cur, paths)[0][k]
+                predicted[k] = filter_commands(cfg.control, mate_belief, view_guard, view_cmds, [k], cur, paths)[0][k]
                 view_cmds[k] = predicted[k]
             # the own command is made safe against what the copies will fly
-            safe, _changed = filter_commands(cfg.control, belief, team, predicted, [0], cur, paths, not heard)
+            safe, _changed = filter_commands(cfg.control, belief, guard, predicted, [0], cur, paths, not heard)
             self._count("safety_overrides", 1 if safe[0] != law_cmds[0] else 0)
             cmds = dict(zip(ids, safe))
         own_cmd = cmds.get(cfg.id, (0.0, 0.0)) if phase not in ("wait", "done") else (0.0, 0.0)
@@ -250,19 +256,22 @@ class Pilot:
             v_s, w_s = self_cmd if self_cmd is not None else (self.self_copy[3], self.self_copy[4])
             self.self_copy = propagate(self.self_copy, v_s, w_s, cfg.control.period_s, self.observer.dyn, *cur)
 
-    def _self_copy_view(self, now: float, team: list[Member], law_cmds: list[CommandPair],
+    def _self_copy_view(self, now: float, team: list[Member], guard: list[Member], law_cmds: list[CommandPair],
                         belief: SourceBelief | None, cur: tuple[float, float],
-                        teammate_track: bool) -> tuple[list[Member], CommandPair]:
+                        teammate_track: bool) -> tuple[list[Member], list[Member], CommandPair]:
         """The team as the teammates see it (this vehicle at its self-copy, with the std their copies
-        of it have) and the command they compute for the self-copy (its reported phase; filtered)."""
+        of it have: for their laws, and for their safety filters) and the command they compute for the
+        self-copy (its reported phase; filtered)."""
         oc = self.cfg.observer
         assert self.self_copy is not None
         age = max(0.0, now - self.self_copy_t_s)
-        growth = oc.copy_std_growth_mps  # as the teammates' observers grow it (vehicle.observer)
+        me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + oc.copy_std_growth_mps * age,
+                    oc.copy_std_growth_mps)
+        growth = oc.copy_std_growth_mps  # as the teammates' observers grow it for their filters (vehicle.observer)
         if not self.sent_tracking or now - self.sent_tracking_since_s < oc.young_track_s:
             growth = max(growth, oc.unpredictable_growth_mps)
-        me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + growth * age, growth)
         view = [me, *team[1:]]
+        view_guard = [replace(me, copy_std_m=oc.copy_std_m + growth * age, copy_growth_mps=growth), *guard[1:]]
         sent = self._sent_belief(now)
         predict = getattr(self.law, "command_of", None)
         if self.sent_tracking and sent is not None and predict is not None:
@@ -271,8 +280,8 @@ class Pilot:
             cmd = self._mission_command(self.cfg.id, self.self_copy, now, teammate_track)
         cmds = [cmd, *law_cmds[1:]]
         if self.sent_tracking and (sent or belief) is not None:
-            cmd = filter_commands(self.cfg.control, sent or belief, view, cmds, [0], cur)[0][0]
-        return view, cmd
+            cmd = filter_commands(self.cfg.control, sent or belief, view_guard, cmds, [0], cur)[0][0]
+        return view, view_guard, cmd
 
     def _sent_belief(self, now: float) -> SourceBelief | None:
         """The source estimate the last sent packet carried, moved to now by its velocity."""

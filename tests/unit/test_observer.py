@@ -202,7 +202,7 @@ def test_a_frame_jump_moves_every_copy() -> None:
     assert obs.copies[3].state == (-1.0, -7.0, 2.0, 1.2, 0.01)
 
 
-def test_an_unpredictable_teammate_copy_grows_at_least_at_the_unpredictable_rate() -> None:
+def test_the_filter_guards_an_unpredictable_teammate_copy_with_the_unpredictable_rate() -> None:
     """A teammate last heard in transit or search, or on a young track, may have turned onto its
     circle since (family seeds 5005-5087: copies 30-200 m off, all within 100 s of a first bearing)."""
     cfg = ObserverConfig(copy_std_m=3.0, copy_std_growth_mps=0.2, copy_std_growth_max_mps=0.6,
@@ -213,20 +213,21 @@ def test_an_unpredictable_teammate_copy_grows_at_least_at_the_unpredictable_rate
     obs.correct(2, x0, 0.0, 0.0)  # a packet at 0 s: in transit (not tracking)
     obs.note_tracking(2, False, 0.0)
     assert obs.unpredictable(2, 10.0)
-    assert obs.pos_std_m(2, 40.0) == pytest.approx(3.0 + 1.5 * 40.0)
-    assert obs.growth_mps(2, 40.0) == pytest.approx(1.5)
-    assert obs.growth_mps(2) == pytest.approx(0.2)  # the learnt rate, unchanged
+    assert obs.guard_std_m(2, 40.0) == pytest.approx(3.0 + 1.5 * 40.0)
+    assert obs.guard_growth_mps(2, 40.0) == pytest.approx(1.5)
+    assert obs.growth_mps(2) == pytest.approx(0.2)  # the learnt rate the laws plan with, unchanged
+    assert obs.pos_std_m(2, 40.0) == pytest.approx(3.0 + 0.2 * 40.0)
     # a packet at 50 s says it tracks: unpredictable for young_track_s from that stamp, then the learnt rate
     for k in range(50):
         obs.advance(2, 1.0, 0.0, float(k), T)
     obs.correct(2, obs.copies[2].state, 50.0, 50.0)
     obs.note_tracking(2, True, 50.0)
-    assert obs.pos_std_m(2, 60.0) == pytest.approx(3.0 + 1.5 * 10.0)
+    assert obs.guard_std_m(2, 60.0) == pytest.approx(3.0 + 1.5 * 10.0)
     assert obs.unpredictable(2, 169.0) and not obs.unpredictable(2, 170.0)
     obs.note_tracking(2, True, 160.0)  # a later packet of the same track does not restart it
     assert not obs.unpredictable(2, 171.0)
-    assert obs.pos_std_m(2, 171.0) == pytest.approx(3.0 + 0.2 * 121.0)
-    assert obs.growth_mps(2, 171.0) == pytest.approx(0.2)
+    assert obs.guard_std_m(2, 171.0) == pytest.approx(3.0 + 0.2 * 121.0)
+    assert obs.guard_growth_mps(2, 171.0) == pytest.approx(0.2)
     # the track is lost (search again) and found again: unpredictable again from the new track's stamp
     obs.note_tracking(2, False, 200.0)
     assert obs.unpredictable(2, 201.0)
@@ -246,5 +247,6 @@ def test_the_unpredictable_rate_never_lowers_a_larger_learnt_std() -> None:
     c = obs.copies[2].state
     obs.correct(2, (c[0] + 60.0, c[1], c[2], c[3], c[4]), 20.0, 20.0)  # 60 m off after 20 s: learnt 0.76 m/s
     learnt = 0.8 * 0.2 + 0.2 * 60.0 / 20.0
-    assert obs.growth_mps(2, 30.0) == pytest.approx(learnt)
+    assert obs.guard_growth_mps(2, 30.0) == pytest.approx(learnt)
+    assert obs.guard_std_m(2, 30.0) == pytest.approx(obs.pos_std_m(2, 30.0))
     assert obs.pos_std_m(2, 30.0) == pytest.approx(obs.copies[2].std_m + learnt * 10.0)
