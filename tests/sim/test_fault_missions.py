@@ -65,38 +65,38 @@ def test_a_modem_silent_for_120_s_goes_stale_recovers_and_the_team_carries_on(tm
         assert _kept_tracking(m, node)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open: the test's premise (both vehicles within hearing from about 400 s in seed 1) no longer "
-    "holds: since the safety filter's not-closing tolerance stopped ratcheting, seed 1's v2 starts on the "
-    "mirror side and is out of hearing from 200 to 950 s, so no bearing comes through the faulted stream "
-    "at 430-540 s; the same start costs signal-fidelity seed 1 its bearing count"))
 def test_array_dropout_and_garbage_are_counted_and_a_total_dropout_holds_course(tmp_path: Path) -> None:
-    """The faults come while the source is in detection range (from about 400 s in seed 1: before,
-    the team circles 250-320 m from it and hears few bearings with or without faults)."""
-    m = Mission(scenario(duration_s=700), tmp_path, comms="fast", fidelity="signal")
+    """The faults come while both vehicles hear the source. In seed 1 that is from about 1020 s: v2's
+    first bearings put its estimate on the mirror side and it circles out of hearing until v1
+    resolves the side (issue 8's mirror start; before the safety filter's not-closing tolerance
+    stopped ratcheting, both heard it from about 400 s). The premise is checked first, so that a
+    change in the paths reads as that, not as a fault-handling failure."""
+    t0 = 1140.0
+    m = Mission(scenario(duration_s=t0 + 280.0), tmp_path, comms="fast", fidelity="signal")
 
     def faults(**kw: float) -> None:
         for emu in m.sim.attachments["hydrophone_array"].values():
             emu.with_faults(stream=ArrayFaults(**kw))
 
-    m.at(420, lambda: faults(dropout_prob=0.15, garbage_prob=0.3))
-    m.at(540, lambda: faults(dropout_prob=1.0))
-    m.at(600, lambda: faults())
+    m.at(t0, lambda: faults(dropout_prob=0.15, garbage_prob=0.3))
+    m.at(t0 + 120, lambda: faults(dropout_prob=1.0))
+    m.at(t0 + 180, lambda: faults())
     m.run()
     for node in ("v1", "v2"):
         bearings = [r.t_s for r in m.records(node, "bearing")]
-        assert len([t for t in bearings if 430 < t < 540]) > 20, "bearings still come through the bad stream"
-        assert not [t for t in bearings if 542 < t < 600]
-        assert [t for t in bearings if t > 610], "and again after the dropout"
+        assert len([t for t in bearings if t0 - 60 < t < t0]) > 20, f"premise: {node} hears the source before the faults"
+        assert len([t for t in bearings if t0 + 10 < t < t0 + 120]) > 20, "bearings still come through the bad stream"
+        assert not [t for t in bearings if t0 + 122 < t < t0 + 180]
+        assert [t for t in bearings if t > t0 + 190], "and again after the dropout"
         c = _counters(m, node, "array")
         assert c["bad_datagrams"] > 50 and c["reasm_gaps"] > 10  # garbage counted, dropouts bridged
         states = _states(m, node, "array")
-        assert any(s == "stale" and 540 < t < 550 for t, s in states)
-        assert any(s == "run" and t >= 600 for t, s in states)
-        stale = next(t for t, s in states if s == "stale" and 540 < t < 550)
+        assert any(s == "stale" and t0 + 120 < t < t0 + 130 for t, s in states)
+        assert any(s == "run" and t >= t0 + 180 for t, s in states)
+        stale = next(t for t, s in states if s == "stale" and t0 + 120 < t < t0 + 130)
         ev = [r for r in m.records(node, "failsafe") if r.data["name"] == "array_stale"]
         assert ev and ev[0].data["action"] == "hold_course" and stale + 30 <= ev[0].t_s <= stale + 31.5
-        assert not ev[-1].data["active"] and ev[-1].t_s > 600
+        assert not ev[-1].data["active"] and ev[-1].t_s > t0 + 180
 
 
 def test_gps_loss_dead_reckons_surfaces_for_a_fix_and_dives_when_it_returns(tmp_path: Path) -> None:
