@@ -84,7 +84,8 @@ def test_array_dropout_and_garbage_are_counted_and_a_total_dropout_holds_course(
     m.run()
     for node in ("v1", "v2"):
         bearings = [r.t_s for r in m.records(node, "bearing")]
-        assert len([t for t in bearings if t0 - 60 < t < t0]) > 20, f"premise: {node} hears the source before the faults"
+        before = [t for t in bearings if t0 - 60 < t < t0]
+        assert len(before) > 20, f"premise: {node} hears the source before the faults"
         assert len([t for t in bearings if t0 + 10 < t < t0 + 120]) > 20, "bearings still come through the bad stream"
         assert not [t for t in bearings if t0 + 122 < t < t0 + 180]
         assert [t for t in bearings if t > t0 + 190], "and again after the dropout"
