@@ -196,10 +196,10 @@ class Pilot:
             team = [Member(cfg.id, own, own_std)]
             team += [Member(j, self.observer.copies[j].state, own_std, self.observer.pos_std_m(j, now),
                             self.observer.growth_mps(j)) for j in ids[1:]]
-        # the safety filter keeps clear of the copies with the stds that count unpredictable turns
-        guard = [team[0], *(replace(m, copy_std_m=self.observer.guard_std_m(m.vehicle_id, now),
-                                    copy_growth_mps=self.observer.guard_growth_mps(m.vehicle_id, now))
-                            for m in team[1:])]
+            # the safety filter keeps clear of the copies with the stds that count unpredictable turns
+            guard = [team[0], *(replace(m, copy_std_m=self.observer.guard_std_m(m.vehicle_id, now),
+                                        copy_growth_mps=self.observer.guard_growth_mps(m.vehicle_id, now))
+                                for m in team[1:])]
         cmds: dict[int, CommandPair] = {}
         belief = self._belief()
         which = [0]
