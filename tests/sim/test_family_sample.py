@@ -13,16 +13,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 from sim_backend.study import Task, run_task
 
 SEEDS = range(1001, 1007)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open (branch control4): seed 1004 comes to 8.6 m (main: clear); the unpredictable-growth guard "
-    "cut the clearance misses of the validation block 7001-7060 from 6 to 2, not to 0"))
 def test_a_sample_of_the_random_family(tmp_path: Path) -> None:
     rows = [run_task(Task(k, seed, "family:random")) for k, seed in enumerate(SEEDS)]
     for r in rows:

@@ -36,7 +36,12 @@ it is ahead or astern (both vehicles of a head-on encounter then turn the same w
 none keeps every margin, the nearest that keeps the standoff and the *bare* clearance
 (``vehicle_clearance_m`` plus the navigation stds, without the copies' grown std: a copy
 last heard from minutes ago is no reason to run in on the source); if none keeps those,
-the one with the largest worst margin of those two.
+the one that keeps the bare clearance with the best standoff margin, and if none keeps even
+that, the one with the largest worst margin of the two. The bare clearance goes first: the
+standoff is grown by the source's uncertainty, and at the first bearings (a range of 150 +-
+80 m) a vehicle 150-220 m from the source is "inside" it; trading the clearance for that
+margin was what the filter did for most of the 40 s before each clearance miss of family
+seeds 5005-5087 (0.1-9.6 m).
 
 A vehicle already inside its hard standoff radius cannot be sure it is outside: it slows
 to ``v_min`` and turns away, whatever the law asked for: the command nearest the law's
@@ -305,7 +310,7 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now and blind else 0.0
         best_ok: tuple[float, CommandPair] | None = None
         best_bare: tuple[float, CommandPair] | None = None
-        best_any: tuple[float, CommandPair] = (-math.inf, (v0, w0))
+        best_any: tuple[tuple[bool, float], CommandPair] = ((False, -math.inf), (v0, w0))
         for v in speeds:
             for w in rates:
                 path = arc(n, e, psi, v, w, times, cn, ce)
@@ -317,8 +322,10 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                     best_ok = (dist, (v, w))
                 if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
                     best_bare = (dist, (v, w))
-                # the team's side lifts the standoff margin only, never the clearance
-                score = min(s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0), b_m) + 1e-3 * (w > 0.0)
+                # the team's side lifts the standoff margin only, never the clearance; one that keeps the
+                # bare clearance beats one that does not (module doc)
+                s_side = s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
+                score = (b_m >= 0.0, (s_side if b_m >= 0.0 else min(s_side, b_m)) + 1e-3 * (w > 0.0))
                 if score > best_any[0]:
                     best_any = (score, (v, w))
         # every margin; else the standoff and the bare clearance (a stale copy's grown std is no
