@@ -218,3 +218,23 @@ def test_opening_from_inside_the_standoff_every_vehicle_turns_the_teams_way() ->
         assert changed == 1 and cmds[0][0] == CFG.speed_min_mps
         turns.append(cmds[0][1])
     assert all(w < 0.0 for w in turns), turns
+
+
+def test_with_nothing_keeping_the_standoff_and_the_clearance_the_bare_clearance_goes_first() -> None:
+    """A vehicle 'inside' a standoff grown by a first bearing's uncertain range (120 m from the
+    estimate, range std 60 m: hard radius 170 m) must open, away from the source (to port), but a
+    teammate runs 12 m to port on a parallel course, inside the bare clearance (12.8 m): no
+    candidate opens the range without closing on it. Not closing on the teammate wins (the
+    grown standoff is the one the uncertainty made); the worst of the two margins turned into it."""
+    src = SourceBelief(0.0, 120.0, (100.0, 0.0, 3600.0))  # due east, std 60 m along the line of sight
+    me = Member(1, (0.0, 0.0, 0.0, 1.0, 0.0), 1.0)
+    mate = Member(2, (0.0, -12.0, 0.0, 1.0, 0.0), 1.0, 3.0, 0.15)
+    assert required_clearance_m(CFG, 1.0, 1.0) > 12.0
+    assert hard_radius_m(CFG, src, me) > 120.0  # inside
+    times = sample_times(CFG)
+    out, changed = filter_commands(CFG, src, [me, mate], [(1.0, -CFG.yaw_rate_max_rad_s), (1.0, 0.0)], [0])
+    v, w = out[0]
+    assert changed == 1
+    mine = arc(0.0, 0.0, 0.0, v, w, times)
+    theirs = arc(0.0, -12.0, 0.0, 1.0, 0.0, times)
+    assert min(math.hypot(a[0] - b[0], a[1] - b[1]) for a, b in zip(mine, theirs)) >= 12.0 - 1e-9
