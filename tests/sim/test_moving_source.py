@@ -49,9 +49,10 @@ LOST = pytest.mark.xfail(strict=True, reason=(
 
 
 GUARDED = pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open (branch control4): the safety filter's std for a teammate on a track younger than "
+    "issue 8, open: the safety filter's std for a teammate on a track younger than "
     "observer.young_track_s grows at unpredictable_growth_mps, and its swerves in the first two minutes "
-    "of the track cost this fast source: seed 1 loses it, seed 2 ends 7.4 m off (main: both within 6 m)"))
+    "of the track cost this fast source: seed 1 loses it, seed 2 ends 7.4 m off (before that guard both "
+    "were within 6 m)"))
 
 
 @pytest.mark.parametrize(("speed", "seed"),
