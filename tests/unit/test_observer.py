@@ -168,15 +168,21 @@ def test_copy_std_grows_with_the_age_of_its_packet_and_resets_on_one() -> None:
     assert obs.growth_mps(2) == pytest.approx(0.2)  # the copy was right: no faster drift learnt
 
 
-def test_a_mispredicted_teammate_gets_a_faster_bounded_std_growth() -> None:
-    cfg = ObserverConfig(copy_std_m=3.0, copy_std_growth_mps=0.2, copy_std_growth_max_mps=0.6,
-                         unpredictable_growth_mps=0.0)  # the learnt rate alone
+def _straight_copy_for_20_s(cfg: ObserverConfig) -> TeamObserver:
+    """An observer with teammate 2's copy from a packet at 0 s, run straight at 1 m/s for 20 s."""
     obs = TeamObserver(cfg, DYN)
     x0: State = (0.0, 0.0, 0.0, 1.0, 0.0)
     obs.init_copy(2, x0, 0.0)
     obs.correct(2, x0, 0.0, 0.0)
     for k in range(20):
         obs.advance(2, 1.0, 0.0, float(k), T)
+    return obs
+
+
+def test_a_mispredicted_teammate_gets_a_faster_bounded_std_growth() -> None:
+    cfg = ObserverConfig(copy_std_m=3.0, copy_std_growth_mps=0.2, copy_std_growth_max_mps=0.6,
+                         unpredictable_growth_mps=0.0)  # the learnt rate alone
+    obs = _straight_copy_for_20_s(cfg)
     # the teammate really turned away: 20 s later it is 15 m off the copy
     copy = obs.copies[2].state
     off: State = (copy[0] - 9.0, copy[1] + 12.0, copy[2], copy[3], copy[4])
@@ -238,12 +244,7 @@ def test_the_filter_guards_an_unpredictable_teammate_copy_with_the_unpredictable
 def test_the_unpredictable_rate_never_lowers_a_larger_learnt_std() -> None:
     cfg = ObserverConfig(copy_std_m=3.0, copy_std_growth_mps=0.2, copy_std_growth_max_mps=3.0,
                          unpredictable_growth_mps=0.5)
-    obs = TeamObserver(cfg, DYN)
-    x0: State = (0.0, 0.0, 0.0, 1.0, 0.0)
-    obs.init_copy(2, x0, 0.0)
-    obs.correct(2, x0, 0.0, 0.0)
-    for k in range(20):
-        obs.advance(2, 1.0, 0.0, float(k), T)
+    obs = _straight_copy_for_20_s(cfg)
     c = obs.copies[2].state
     obs.correct(2, (c[0] + 60.0, c[1], c[2], c[3], c[4]), 20.0, 20.0)  # 60 m off after 20 s: learnt 0.76 m/s
     learnt = 0.8 * 0.2 + 0.2 * 60.0 / 20.0
