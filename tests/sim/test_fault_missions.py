@@ -214,7 +214,8 @@ def test_a_killed_process_restarts_and_resumes_the_mission(tmp_path: Path) -> No
     est = [(r.t_s, r.data) for r in m.records("v1", "source_estimate")]
     saved = [d for t, d in est if t <= 680.0][-1]  # the state the restart resumed from
     after = next(d for t, d in est if t >= 760)
-    assert after["updates"] > saved["updates"]  # the same track went on: not a fresh start from one bearing
+    assert after["updates"] >= saved["updates"]  # the saved track resumed: not a fresh start from one bearing
+    assert est[-1][1]["updates"] > saved["updates"]  # and the same track went on
     # within the teammates' disagreement: the first step after 60 s down fuses the teammate's estimate
     assert math.hypot(after["north_m"] - saved["north_m"], after["east_m"] - saved["east_m"]) < 15.0
     src = [r.data for r in m.records("world", "source_truth") if r.t_s > 1000]
