@@ -63,6 +63,14 @@ class Copy:
     tracking_since_s: float = -math.inf  # stamp of the first packet of that track
 
 
+def unpredictable(cfg: ObserverConfig, tracking: bool, tracking_since_s: float, t_s: float) -> bool:
+    """Whether a vehicle whose last packet said ``tracking`` (on a track since ``tracking_since_s``)
+    may turn at ``t_s`` where its teammates cannot predict it (module doc): in transit or search,
+    or on a track younger than ``young_track_s``. The observer asks it of its copies, the pilot of
+    its self-copy."""
+    return not tracking or t_s - tracking_since_s < cfg.young_track_s
+
+
 class TeamObserver:
     def __init__(self, cfg: ObserverConfig, dynamics: Dynamics) -> None:
         self.cfg = cfg
@@ -87,7 +95,7 @@ class TeamObserver:
         its next packet), or on a track younger than ``young_track_s`` (its law on a fresh estimate
         that every bearing moves)."""
         c = self.copies[vehicle_id]
-        return not c.tracking or t_s - c.tracking_since_s < self.cfg.young_track_s
+        return unpredictable(self.cfg, c.tracking, c.tracking_since_s, t_s)
 
     def pos_std_m(self, vehicle_id: int, t_s: float) -> float:
         """Position std of the copy at ``t_s``, m: ``copy_std_m`` at the last packet's stamp,

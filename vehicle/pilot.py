@@ -50,7 +50,7 @@ from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.model_selection import Tracker
 from vehicle.geometry import wrap_pi
 from vehicle.mission import Mission
-from vehicle.observer import TeamObserver
+from vehicle.observer import TeamObserver, unpredictable
 
 TRANSIT_HEADING_GAIN = 0.3  # rad/s per rad of heading error while in transit or search
 REFRAME_MIN_M = 2.0  # a frame shift this large leaves part of itself as own position uncertainty
@@ -268,7 +268,7 @@ class Pilot:
         me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + oc.copy_std_growth_mps * age,
                     oc.copy_std_growth_mps)
         growth = oc.copy_std_growth_mps  # as the teammates' observers grow it for their filters (vehicle.observer)
-        if not self.sent_tracking or now - self.sent_tracking_since_s < oc.young_track_s:
+        if unpredictable(oc, self.sent_tracking, self.sent_tracking_since_s, now):
             growth = max(growth, oc.unpredictable_growth_mps)
         view = [me, *team[1:]]
         view_guard = [replace(me, copy_std_m=oc.copy_std_m + growth * age, copy_growth_mps=growth), *guard[1:]]
