@@ -7,10 +7,15 @@ since; between solves every vehicle's command is read off the plan.
 * Objective: estimation (``rhc.estimation``: the predicted posterior information, or the
   paper's det U^-1 per step) until the phase switch, then formation (math.md 5.1): after
   ``switch_after_s`` of tracking (``rhc.switch: time``), or once the largest position std
-  of the estimate is below ``switch_std_m`` (``quality``); the formation needs a direction
-  of the source's motion, so the switch waits for an estimated speed of at least
-  ``MIN_SOURCE_SPEED_MPS``. The perpendicular the team moves along is chosen at the switch
-  (away from the source's path: ``e . (p_mean - x) > 0``) and kept.
+  of the estimate is below ``switch_std_m`` (``quality``); the formation needs the line of
+  the source's motion, so the switch also waits until every member's estimated speed is at
+  least ``MIN_SOURCE_SPEED_MPS`` and the team's estimates of that line (own, and the
+  teammates' from their packets) agree within ``LINE_AGREEMENT_RAD``. In formation the line
+  and the perpendicular the team moves along (away from the source's path: ``e . (p_mean -
+  x) > 0``) are made afresh at every solve from those estimates (``_formation_direction``).
+* A teammate's command is predicted with its own law (``command_of``): a shadow of this law
+  per teammate, with its own phase and plan, on the estimate the teammate's packets carry;
+  its plan is the teammate's path in ``planned_paths``, which the safety filter checks.
 * Standoff and clearance are in the objective (``rhc_problem``), with the radii and
   clearances of ``vehicle.control.safety``; the safety filter still checks every command.
 * One sense of rotation: with the circulation field (``control.circulation: field``) its
@@ -43,6 +48,8 @@ from vehicle.control.safety import circle_radius_m, required_clearance_m
 from vehicle.estimation.bearing_model import NoiseModel
 
 MIN_SOURCE_SPEED_MPS = 0.03
+LINE_AGREEMENT_RAD = math.radians(20.0)  # the switch waits until the team's lines of the source's motion agree
+LINE_HOLD_RAD = math.radians(45.0)  # in formation, lines further apart than this keep the last one
 REPLAN_DEVIATION_M = 5.0  # the own vehicle this far off its plan: solve again now
 
 
@@ -63,7 +70,8 @@ class RecedingHorizonLaw:
         self.t_start: float | None = None
         self.mode = "estimation"
         self.switch_reason = ""
-        self.e_perp: np.ndarray | None = None
+        self.u_form: np.ndarray | None = None  # formation: the source's direction of motion ...
+        self.e_perp: np.ndarray | None = None  # ... and the perpendicular the team moves along
         self.plan: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # vehicle id -> (v, omega) over the horizon
         self.plan_t_s = -math.inf
         self.plan_states: dict[int, tuple[float, float]] = {}  # planned own position per step
@@ -74,13 +82,17 @@ class RecedingHorizonLaw:
         self.last_alpha: float | None = None
         self.turned = 0  # solves won by a turn-round start
         self.last_turned = False
+        self.shadows: dict[int, RecedingHorizonLaw] = {}  # teammate id -> its law as it runs it (command_of)
+        # the source velocity each vehicle of the team estimates (own, and the teammates' from their
+        # packets), with the trace of that estimate's position covariance (m^2)
+        self.team_velocity: dict[int, tuple[float, float, float]] = {}
 
     # ------------------------------------------------------------------ phase
     def _update_mode(self, t_s: float, source: SourceBelief, team: list[Member]) -> None:
         if self.mode == "formation" or self.rc.switch == "none" or self.t_start is None:
             return
-        speed = math.hypot(source.velocity_north_mps, source.velocity_east_mps)
-        if speed < MIN_SOURCE_SPEED_MPS:
+        line = self._team_line(team)
+        if line is None or line[1] < math.cos(LINE_AGREEMENT_RAD):
             return
         if self.rc.switch == "time" and t_s - self.t_start >= self.rc.switch_after_s:
             reason = "time"
@@ -88,12 +100,46 @@ class RecedingHorizonLaw:
             reason = "quality"
         else:
             return
-        u = np.array([source.velocity_north_mps, source.velocity_east_mps]) / speed
+        self.mode, self.switch_reason, self.u_form = "formation", reason, line[0]
+
+    def _team_line(self, team: list[Member]) -> tuple[np.ndarray, float] | None:
+        """The line of the source's motion as the team estimates it: every member's estimated
+        velocity (own, and the teammates' from their packets) as a line, averaged as ``arg(sum_k
+        w_k v_k e^(2i theta_k)) / 2`` with ``w_k`` the inverse trace of that estimate's position
+        covariance (a velocity is as good as the track it comes from; a formation is the same
+        for u and -u: the orientation counts |b.u|, and e is taken on the team's side of the
+        path), and how well the estimates agree (``|sum w v e^(2i theta)| / sum w v``, the
+        cosine of the angle between two equal lines). None while some member's estimated speed
+        is below ``MIN_SOURCE_SPEED_MPS`` (a velocity held at 0)."""
+        vel = [self.team_velocity[m.vehicle_id] for m in team if m.vehicle_id in self.team_velocity]
+        speeds = [math.hypot(vn, ve) for vn, ve, _ in vel]
+        if not vel or min(speeds) < MIN_SOURCE_SPEED_MPS:
+            return None
+        z = sum(complex(vn, ve) ** 2 / (s * tr) for (vn, ve, tr), s in zip(vel, speeds))  # w v e^(2i theta)
+        half = 0.5 * math.atan2(z.imag, z.real)
+        return np.array([math.cos(half), math.sin(half)]), abs(z) / sum(s / tr for (_n, _e, tr), s in zip(vel, speeds))
+
+    def _formation_direction(self, source: SourceBelief, team: list[Member]) -> tuple[np.ndarray, np.ndarray]:
+        """The source's line of motion u (``_team_line``; while some estimated speed is below
+        ``MIN_SOURCE_SPEED_MPS``, a velocity held again on a lost estimate, the last one) and the
+        perpendicular e the team moves along, on the team's side of the source's path
+        (``e . (p_mean - x) >= 0``). Both are made afresh at every solve, from the estimates
+        every member of the team has (so a teammate predicting this vehicle's plan, ``command_of``,
+        gets the same u and e) and the team's positions, and the formation turns with the source:
+        an e frozen at each vehicle's switch on its own estimate pointed the two plans 28 and 175
+        degrees apart (``moving-source`` seeds 3 and 2), and the copies parted from their
+        vehicles at up to 1.2 m/s."""
+        assert self.u_form is not None
+        line = self._team_line(team)
+        if line is not None and line[1] >= math.cos(LINE_HOLD_RAD):
+            self.u_form = line[0]
+        u = self.u_form
         e = np.array([-u[1], u[0]])
         mean = np.mean([[m.state[0], m.state[1]] for m in team], axis=0)
         if float(e @ (mean - np.array([source.north_m, source.east_m]))) < 0.0:
             e = -e
-        self.mode, self.switch_reason, self.e_perp = "formation", reason, e
+        self.e_perp = e
+        return u, e
 
     # ------------------------------------------------------------------ the problem
     def problem(self, source: SourceBelief, team: list[Member]) -> Problem:
@@ -121,8 +167,12 @@ class RecedingHorizonLaw:
         poses = [(m.state[0], m.state[1], m.state[2]) for m in team]
         info = Information(sensor_terms(x[0], x[1], poses, self.settings), c.prior_std_m)
         circ = np.array([rc.circulation_weight * self.c_f * max(info.share(t), 1e-3) for t in info.terms])
-        speed = float(np.hypot(*w))
-        u = w / speed if speed > 1e-9 else np.array([1.0, 0.0])
+        if self.mode == "formation":
+            u, e = self._formation_direction(source, team)
+        else:
+            speed = float(np.hypot(*w))
+            u = w / speed if speed > 1e-9 else np.array([1.0, 0.0])
+            e = np.array([-u[1], u[0]])
         return Problem(
             T=T, H=H, q0=q0, src=x, src_vel=w, P0=P0, settings=self.settings, v_min=c.speed_min_mps,
             v_max=c.speed_max_mps, w_max=c.yaw_rate_max_rad_s, mode=self.mode, estimation=rc.estimation,
@@ -130,7 +180,7 @@ class RecedingHorizonLaw:
             sense=self.sense,
             src_radius=src_radius, places=places, standoff_w=rc.standoff_weight, clear_D=D,
             clear_w=rc.clearance_weight, turn_w=rc.turn_weight, form_d=rc.formation_distance_m, form_u=u,
-            form_e=self.e_perp if self.e_perp is not None else np.array([-u[1], u[0]]),
+            form_e=e,
             form_w=(rc.formation_distance_weight, rc.formation_orientation_weight, rc.formation_velocity_weight,
                     rc.formation_speed_weight),
             v_nom=c.speed_nominal_mps, tail_steps=self.tail_steps, tail_step_s=rc.tail_step_s)
@@ -229,13 +279,15 @@ class RecedingHorizonLaw:
         out: dict[int, list[tuple[float, float]]] = {}
         T, H = self.rc.step_s, self.rc.horizon_steps
         grid = np.arange(H + 1) * T
-        tau = t_s - self.plan_t_s
         for k, m in enumerate(team):
-            path = self.plan_paths.get(m.vehicle_id)
+            # a teammate's path from its own law (command_of) once there is one, else from this plan
+            shadow = self.shadows.get(m.vehicle_id) if k > 0 else None
+            law = shadow if shadow is not None and m.vehicle_id in shadow.plan_paths else self
+            path = law.plan_paths.get(m.vehicle_id)
             if path is None:
                 continue
             qn, qe = path
-            at = tau + np.asarray(times)
+            at = t_s - law.plan_t_s + np.asarray(times)
             vn, ve = (qn[-1] - qn[-2]) / T, (qe[-1] - qe[-2]) / T
             pn = np.interp(at, grid, qn) + np.maximum(0.0, at - grid[-1]) * vn
             pe = np.interp(at, grid, qe) + np.maximum(0.0, at - grid[-1]) * ve
@@ -244,10 +296,29 @@ class RecedingHorizonLaw:
             out[k] = list(zip(pn.tolist(), pe.tolist()))
         return out
 
+    def command_of(self, t_s: float, source: SourceBelief, team: list[Member], i: int) -> CommandPair:
+        """Teammate ``i``'s command as the teammate computes it: the same law with its own phase,
+        formation direction and plan (a shadow of this one per teammate, kept between calls), on
+        the teammate's own source estimate (the one its packets carry), with the team in the
+        teammate's order (itself first). Without it a teammate's copy moves with this vehicle's
+        plan for it, made on this vehicle's estimate: in formation each vehicle's plan flies the
+        team along its own perpendicular, and a copy parted from its vehicle at up to 0.9 m/s
+        (``moving-source`` seed 3: two perpendiculars 28 degrees apart, a copy 19 m off, the pair
+        0.3 m apart)."""
+        m = team[i]
+        shadow = self.shadows.get(m.vehicle_id)
+        if shadow is None:
+            shadow = self.shadows[m.vehicle_id] = RecedingHorizonLaw(self.cfg, self.settings.noise, self.q_rw)
+        order = [m, *(x for k, x in enumerate(team) if k != i)]
+        self.team_velocity[m.vehicle_id] = _velocity_entry(source)
+        shadow.team_velocity = dict(self.team_velocity)
+        return shadow.commands(t_s, source, order).commands[0]
+
     # ------------------------------------------------------------------ the law
     def commands(self, t_s: float, source: SourceBelief, team: list[Member]) -> LawOutput:
         if self.t_start is None:
             self.t_start = t_s
+        self.team_velocity[team[0].vehicle_id] = _velocity_entry(source)
         before = self.mode
         self._update_mode(t_s, source, team)
         events: dict[str, int] = {}
@@ -279,6 +350,10 @@ def _scaled(fun: spg.Objective, D: np.ndarray) -> spg.Objective:
         v, g = fun(y * D)
         return v, g * D
     return f
+
+
+def _velocity_entry(source: SourceBelief) -> tuple[float, float, float]:
+    return (source.velocity_north_mps, source.velocity_east_mps, max(source.cov[0] + source.cov[2], 1e-6))
 
 
 def _largest_std(cov: tuple[float, float, float]) -> float:

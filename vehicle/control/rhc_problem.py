@@ -22,8 +22,10 @@ that the weights do not depend on H:
   field; phi the vehicle's angular position about the source), ``k_i`` the vehicle's share
   of the information at s[0] times ``c_f`` (``vehicle.control.law``);
 * formation (math.md 5.1, generalized to consecutive pairs): ``c_d ((d - d*)/d*)^2 +
-  c_o (1 - (b.u)^2/|b|^2) + c_v (1 - V.e/|V|) + c_s (v - v_nom)^2``, b the baseline, u the
-  source's direction of motion, V the team's mean velocity, e the frozen perpendicular;
+  c_o (1 - (b.u)^2/|b|^2) + c_v |V - v_nom e|^2 / v_nom^2 + c_s (v - v_nom)^2``, b the baseline,
+  u the source's direction of motion, V the team's mean velocity, e the perpendicular (math.md's
+  ``c_v (1 - V.e/|V|)`` only asks for V's direction, which two vehicles on opposite headings
+  swing round at almost no cost);
 * always: the standoff ``c_s max(0, (R - r)/R)^2`` (R per vehicle and place, from the
   relative uncertainty), the clearance ``c_c max(0, (D - d)/D)^2`` per pair (D growing over
   the horizon with the copies' stds), and ``c_w (omega/omega_max)^2``.
@@ -367,16 +369,15 @@ class Problem:
             gN[:-1, 1:] -= fn
             gE[1:, 1:] += fe
             gE[:-1, 1:] -= fe
-        # mean velocity (steps j = 0..H-1) against the frozen perpendicular
+        # mean velocity (steps j = 0..H-1) against v_nom e: the vector, not only its direction (two
+        # vehicles on opposite headings make a short mean velocity whose direction costs almost
+        # nothing to swing round: the pair circled each other at the full turn rate)
         c, s = np.cos(psi[:, :-1]), np.sin(psi[:, :-1])
         Vn, Ve = (v * c).mean(axis=0), (v * s).mean(axis=0)
-        mag = np.maximum(np.hypot(Vn, Ve), 1e-6)
-        dot = Vn * e[0] + Ve * e[1]
-        V += c_v / H * float(np.sum(1.0 - dot / mag))
-        # d(-dot/mag)/dVbar = -(e/mag - dot Vbar/mag^3)
-        kv = c_v / H
-        dVn = -kv * (e[0] / mag - dot * Vn / mag ** 3)
-        dVe = -kv * (e[1] / mag - dot * Ve / mag ** 3)
+        rn, re = Vn - self.v_nom * e[0], Ve - self.v_nom * e[1]
+        k2 = c_v / (H * self.v_nom * self.v_nom)
+        V += k2 * float(np.sum(rn * rn + re * re))
+        dVn, dVe = 2.0 * k2 * rn, 2.0 * k2 * re
         gv += (dVn[None, :] * c + dVe[None, :] * s) / N
         gP[:, :-1] += (dVn[None, :] * (-v * s) + dVe[None, :] * (v * c)) / N
         V += c_s / H * float(np.sum((v - self.v_nom) ** 2))
