@@ -15,12 +15,16 @@ from sim_backend.runner import run_scenario
 from sim_backend.scenario import load_scenario
 
 COLLIDES = pytest.mark.xfail(strict=True, reason=(
-    "issue 8, open: in seed 3 the two vehicles come 0.3 m apart after the switch to formation (a source "
-    "estimate 29 m off; 9.3 m before the unpredictable-teammate guard and the clearance-first last resort, "
-    "which took the random family's clearance misses from 6 to 1 in 60)"))
+    "issue 8, open: in seed 7 the two vehicles come 1.7 m apart at 276 s, in formation: vehicle 1's copy of "
+    "vehicle 2, predicted by a shadow of vehicle 2's receding-horizon law on its packet estimate, parted from "
+    "vehicle 2 at about 1.5 m/s (18-21 m off before the next packet, against a learnt copy growth capped at 0.4 "
+    "m/s) while vehicle 2, its own copy fresh, saw the pair 5 m apart; the plan has two optima (turn either "
+    "way round) and the shadow took the other one"))
 
 
-@pytest.mark.parametrize("seed", [2, pytest.param(3, marks=COLLIDES)])
+# seeds 3, 11 and 15 came 0.3, 2.6 and 5.6 m apart before the teammates were predicted with their own law
+# and the formation's line was the team's
+@pytest.mark.parametrize("seed", [2, 3, 11, 15, pytest.param(7, marks=COLLIDES)])
 def test_the_formation_keeps_the_vehicle_clearance(seed: int, tmp_path: Path) -> None:
     sc = replace(load_scenario("moving-source"), seed=seed)
     res = run_scenario(sc, tmp_path, comms="fast")

@@ -23,6 +23,11 @@ class RhcConfig:
                             help="the plan is solved again this often (warm start: the previous plan, shifted); "
                                  "between solves the vehicles follow it")
     max_iterations: int = param(20, lo=1, hi=10000, help="SPG iteration budget per solve")
+    formation_max_iterations: int = param(
+        60, lo=1, hi=10000,
+        help="... in formation: a plan that turns a vehicle round to its slot takes more than 20 iterations, and a "
+             "teammate predicts this vehicle's plan by solving it too (it parts from the plan this vehicle flies "
+             "less often the nearer both solves get to the optimum)")
     tolerance: float = param(1e-4, lo=1e-12, hi=1.0,
                              help="stop when the projected gradient (inf-norm, scaled controls) is below this")
     estimation: str = param("information", choices=("information", "paper"),

@@ -26,7 +26,8 @@ since; between solves every vehicle's command is read off the plan.
   kept and counted (``rhc_turn_rounds``). A gradient step never crosses the endfire headings
   between the two senses; the second start does, and the tail shows whether it pays.
 * SPG runs in the diagonally scaled decision of ``Problem.preconditioner``.
-* A solve that stops on its iteration budget returns its best plan (SPG's iterates are all
+* A solve that stops on its iteration budget (``max_iterations``; ``formation_max_iterations``
+  in formation) returns its best plan (SPG's iterates are all
   feasible: the box is the projection) and is counted (``rhc_not_converged``); it never
   takes more than its budget (twice it with a turn-round start), so it never blocks the
   control period by more than that.
@@ -248,8 +249,9 @@ class RecedingHorizonLaw:
         z0 = self._warm_start(t_s, p, team)
         D = p.preconditioner()
         fun = _scaled(p.evaluate, D)
+        budget = self.rc.formation_max_iterations if self.mode == "formation" else self.rc.max_iterations
         res = spg.solve(fun, z0 / D, lo / D, hi / D, tol=self.rc.tolerance,
-                        max_iter=self.rc.max_iterations, alpha0=self.last_alpha if warm else None)
+                        max_iter=budget, alpha0=self.last_alpha if warm else None)
         every = self.rc.turn_round_every
         cands = self.turn_round_starts(p, z0, source) if every > 0 and self.solves % every == 0 else []
         self.last_turned = False
