@@ -58,7 +58,6 @@ spacing.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from vehicle.config.control_config import ControlConfig
 from vehicle.control.interface import CommandPair, Member, SourceBelief
@@ -107,87 +106,99 @@ def required_clearance_m(cfg: ControlConfig, std_a_m: float, std_b_m: float) -> 
     return cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(std_a_m * std_a_m + std_b_m * std_b_m)
 
 
+def _turn(psi: float, w: float, times: list[float]) -> list[tuple[float, float]] | None:
+    """(sin, cos) of the heading at ``times`` on an arc of yaw rate w; None on a straight line.
+    The same for every speed: the filter's candidates share it."""
+    if abs(w) < 1e-6:
+        return None
+    return [(math.sin(p1), math.cos(p1)) for p1 in (psi + w * t for t in times)]
+
+
+def _arc_on(n: float, e: float, sp: float, cp: float, turn: list[tuple[float, float]] | None, v: float, w: float,
+            times: list[float], c_n: float, c_e: float) -> list[tuple[float, float]]:
+    if turn is None:
+        return [(n + v * t * cp + c_n * t, e + v * t * sp + c_e * t) for t in times]
+    k = v / w
+    return [(n + k * (s1 - sp) + c_n * t, e + k * (cp - c1) + c_e * t) for t, (s1, c1) in zip(times, turn)]
+
+
 def arc(n: float, e: float, psi: float, v: float, w: float, times: list[float], c_n: float = 0.0,
         c_e: float = 0.0) -> list[tuple[float, float]]:
     """Positions at ``times`` (s) on the arc of constant speed v and yaw rate w, plus the current."""
+    return _arc_on(n, e, math.sin(psi), math.cos(psi), _turn(psi, w, times), v, w, times, c_n, c_e)
+
+
+Track = list[tuple[float, float]]
+# what one filtered member is checked against: every place the source may be (its path, the range
+# needed at every sample time) and every teammate that can come near (its path, the grown and the
+# bare clearance needed at every sample time, both already capped by "do not close further")
+Places = list[tuple[Track, list[float]]]
+Mates = list[tuple[Track, list[float], list[float]]]
+
+
+def _mates(cfg: ControlConfig, times: list[float], team: list[Member], i: int, mt: list[int],
+           paths: dict[int, Track]) -> Mates:
+    """The clearance each teammate in ``mt`` needs from member i at every sample time: the bare
+    one plus sigmas of their relative std grown over the horizon (``Member.clearance_std_m``). A
+    pair already nearer than that (e.g. a team launched abreast) must not close on it rather than
+    break away at once (by ``CLOSING_TOLERANCE_M`` at most, and not at all below the clearance
+    needed now: the tolerance alone let a pair close by it at every control period, down to
+    9.9 m); the same holds over the horizon: a copy's std growing over 24 s does not by itself
+    make a teammate on a parallel course a conflict, only closing on it does."""
+
+    def stds(m: Member) -> list[float]:  # Member.clearance_std_m at every sample time
+        p2, c0, g = m.pos_std_m * m.pos_std_m, m.copy_std_m, m.copy_growth_mps
+        return [math.sqrt(p2 + c * c) for c in (c0 + g * t for t in times)]
+
+    mi = team[i]
+    nav2 = mi.pos_std_m * mi.pos_std_m
+    std_i = stds(mi)
+    base, k = cfg.vehicle_clearance_m, cfg.clearance_sigmas
     out = []
-    sp, cp = math.sin(psi), math.cos(psi)
-    for t in times:
-        if abs(w) < 1e-6:
-            dn, de = v * t * cp, v * t * sp
-        else:
-            k = v / w
-            p1 = psi + w * t
-            dn, de = k * (math.sin(p1) - sp), k * (cp - math.cos(p1))
-        out.append((n + dn + c_n * t, e + de + c_e * t))
+    for j in mt:
+        mj = team[j]
+        d0 = math.hypot(mi.state[0] - mj.state[0], mi.state[1] - mj.state[1])
+        D_bare = base + k * math.sqrt(nav2 + mj.pos_std_m * mj.pos_std_m)
+        grown = [base + k * math.sqrt(si * si + sj * sj) for si, sj in zip(std_i, stds(mj))]
+        lim = max(d0 - CLOSING_TOLERANCE_M, min(d0, grown[0]))
+        lim_b = max(d0 - CLOSING_TOLERANCE_M, min(d0, D_bare))
+        plain = lim_b if D_bare > lim_b else D_bare
+        out.append((paths[j], [lim if D > lim else D for D in grown], [plain] * len(times)))
     return out
 
 
-@dataclass
-class _Context:
-    times: list[float]
-    paths: dict[int, list[tuple[float, float]]]  # nominal path of every member that can come near
-    centres: list[list[tuple[float, float]]]  # path of every place the source may be
-    radii: list[dict[int, float]]  # hard radius of every place, per filtered member
-    # grown clearance of a pair (i, j) at every sample time: the same for every candidate of i
-    clearance: dict[tuple[int, int], list[float]] = field(default_factory=dict)
+def _keeps_standoff(path: Track, places: Places) -> bool:
+    """Whether ``path`` keeps every range needed (its worst standoff margin is >= 0; stops at the first that fails)."""
+    for centre, need in places:
+        for (pn, pe), (cn, ce), r in zip(path, centre, need):
+            if math.hypot(pn - cn, pe - ce) - r < 0.0:
+                return False
+    return True
 
 
-def _grown_clearance_m(cfg: ControlConfig, mi: Member, mj: Member, t: float) -> float:
-    """The clearance a pair needs ``t`` ahead: the bare one plus sigmas of their relative std."""
-    si, sj = mi.clearance_std_m(t), mj.clearance_std_m(t)
-    return cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(si * si + sj * sj)
+def _keeps_clear(path: Track, mates: Mates, bare: bool) -> bool:
+    """Whether ``path`` keeps the grown (or the ``bare``) clearance from every teammate. The
+    teammate it fails first goes to the front of ``mates``: the next candidate likely fails it too."""
+    for q, (track, grown, plain) in enumerate(mates):
+        for (pn, pe), (on, oe), D in zip(path, track, plain if bare else grown):
+            if math.hypot(pn - on, pe - oe) - D < 0.0:
+                if q:
+                    mates.insert(0, mates.pop(q))
+                return False
+    return True
 
 
-def _margins(cfg: ControlConfig, ctx: _Context, i: int, path: list[tuple[float, float]], team: list[Member],
-             places: list[int], mates: list[int], opening: dict[int, float] | None = None,
-             near: list[tuple[float, float, float]] | None = None,
-             t_now_inside: dict[int, float] | None = None) -> tuple[float, float, float]:
-    """(worst standoff margin, worst clearance margin, worst bare clearance margin: the
-    clearance with the navigation stds alone, not the copy's) over the horizon for member i on ``path``,
-    against the places and teammates that can come near within the horizon. For a place in
-    ``opening`` (range now, m) the vehicle is inside: the range must not close while it
-    turns a quarter, and then open at ``standoff_open_mps`` until it reaches the hard radius."""
-    stand = math.inf
-    rate = cfg.standoff_open_mps
-    t_turn = 0.5 * math.pi / max(cfg.yaw_rate_max_rad_s, 1e-6)  # time to turn a quarter
-    for c in places:
-        R = ctx.radii[c][i]
-        d0 = opening.get(c) if opening else None
-        for t, (pn, pe), (cn, ce) in zip(ctx.times, path, ctx.centres[c]):
-            need = R if d0 is None else min(R, d0 + rate * max(0.0, t - t_turn))
-            d = math.hypot(pn - cn, pe - ce) - need
+def _margins(path: Track, places: Places, mates: Mates) -> tuple[float, float, float]:
+    """(worst standoff margin, worst clearance margin, worst bare clearance margin: the clearance
+    with the navigation stds alone, not the copy's) over the horizon on ``path``."""
+    stand = clear = bare = math.inf
+    for centre, need in places:
+        for (pn, pe), (cn, ce), r in zip(path, centre, need):
+            d = math.hypot(pn - cn, pe - ce) - r
             if d < stand:
                 stand = d
-    for cn, ce, d0 in near or ():  # the nearest place the source may be on the line of sight: open from it too
-        for t, (pn, pe) in zip(ctx.times, path):
-            d = math.hypot(pn - cn, pe - ce) - (d0 + rate * max(0.0, t - t_turn))
-            if d < stand:
-                stand = d
-    clear = bare = math.inf
-    mi = team[i]
-    nav2 = mi.pos_std_m * mi.pos_std_m
-    for j in mates:
-        mj = team[j]
-        d0 = None
-        if t_now_inside is not None:
-            d0 = t_now_inside.get(j)
-        D_bare = cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(nav2 + mj.pos_std_m * mj.pos_std_m)
-        grown = ctx.clearance.get((i, j))
-        if grown is None:
-            grown = ctx.clearance[(i, j)] = [_grown_clearance_m(cfg, mi, mj, t) for t in ctx.times]
-        lim = lim_b = math.inf
-        if d0 is not None:  # already nearer than the grown clearance: do not close further
-            # (by CLOSING_TOLERANCE_M at most, and not at all below the clearance needed now: the
-            # tolerance alone let a pair close by it at every control period, down to 9.9 m)
-            lim = max(d0 - CLOSING_TOLERANCE_M, min(d0, grown[0]))
-            lim_b = max(d0 - CLOSING_TOLERANCE_M, min(d0, D_bare))
-        for D, (pn, pe), (on, oe) in zip(grown, path, ctx.paths[j]):
-            Db = D_bare
-            if D > lim:
-                D = lim
-            if Db > lim_b:
-                Db = lim_b
+    for track, grown, plain in mates:
+        for (pn, pe), (on, oe), D, Db in zip(path, track, grown, plain):
             d = math.hypot(pn - on, pe - oe)
             if d - D < clear:
                 clear = d - D
@@ -265,7 +276,9 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
                                                              nominal[k][0], nominal[k][1], times, cn, ce)
                      for k in needed}
     centres = [[(pn + wn * t, pe + we * t) for t in times] for pn, pe, _pc, _g in places]
-    ctx = _Context(times, nominal_paths, centres, radii)
+    rate = cfg.standoff_open_mps
+    t_turn = 0.5 * math.pi / max(cfg.yaw_rate_max_rad_s, 1e-6)  # time to turn a quarter
+    opened = [rate * max(0.0, t - t_turn) for t in times]
     changed = 0
     for i in which:
         pl, mt = near_places[i], near_mates[i]
@@ -273,21 +286,20 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
             continue
         m = team[i]
         v0, w0 = nominal[i]
-        # teammates already nearer than the grown clearance (e.g. a team launched abreast): the
-        # requirement is not to close on them, not to break away at once
-        # (and the same over the horizon: a copy's std growing over 24 s does not by itself make
-        # a teammate on a parallel course a conflict, only closing on it does)
-        close = {j: math.hypot(m.state[0] - team[j].state[0], m.state[1] - team[j].state[1]) for j in mt}
-        stand, clear, _bare = _margins(cfg, ctx, i, nominal_paths[i], team, pl, mt, None, None, close)
-        if stand >= 0.0 and clear >= 0.0:
+        mates_i = _mates(cfg, times, team, i, mt, nominal_paths)
+        keeps_clear = _keeps_clear(nominal_paths[i], mates_i, False)
+        if keeps_clear and _keeps_standoff(nominal_paths[i], [(centres[c], [radii[c][i]] * len(times)) for c in pl]):
             continue
         n, e, psi = m.state[0], m.state[1], m.state[2]
         now_r = {c: math.hypot(n - centres[c][0][0], e - centres[c][0][1]) for c in pl}
         opening = {c: r for c, r in now_r.items() if r < radii[c][i]}
         inside_now = bool(opening)
+        # a place the vehicle is inside of: the range must not close while it turns a quarter, and
+        # then open at standoff_open_mps until it reaches the hard radius
+        need: Places = [(centres[c], [radii[c][i]] * len(times) if c not in opening
+                         else [min(radii[c][i], opening[c] + o) for o in opened]) for c in pl]
         # the range may be much shorter than estimated: the nearest place on the line of sight
         # the uncertainty allows (never nearer than NEAR_MIN_M) is opened from as well
-        near = []
         for c, r in opening.items():
             pn, pe, pc, grow = places[c]
             if not grow or r < 1e-6 or source is None:
@@ -295,12 +307,13 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
             r_near = max(NEAR_MIN_M, r - cfg.standoff_uncertainty_sigmas * sigma_rel_m(source, m, pc, pn, pe))
             if r_near < r:
                 k_ = r_near / r
-                near.append((n + k_ * (centres[c][0][0] - n), e + k_ * (centres[c][0][1] - e), r_near))
+                at = (n + k_ * (centres[c][0][0] - n), e + k_ * (centres[c][0][1] - e))
+                need.append(([at] * len(times), [r_near + o for o in opened]))
         speeds = [vmin] if inside_now else [vmin, min(vmax, max(vmin, v0)), vmax]
         # fine rates too: a slow predicted drift onto a teammate is met by a gentle correction, not a
         # hard turn that carries the vehicle into another (a copy it may not even have yet)
         rates = [w0, 0.0, *(f * wmax for f in TURN_FRACTIONS), *(-f * wmax for f in TURN_FRACTIONS)]
-        prefer = _preferred_turn(m, [team[j] for j in mt]) if clear < 0.0 else 1.0
+        prefer = 1.0 if keeps_clear else _preferred_turn(m, [team[j] for j in mt])
         # opening from inside the standoff before every teammate has been heard from, every
         # vehicle turns the team's way where it can (the way that leaves the source on the side
         # the team circles it): a team launched abreast and close then turns together and keeps
@@ -308,31 +321,63 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # turned into each other (family seed 29: 0.6 m). Once the copies exist, the clearance
         # decides (with the team's way forced, claytor-lake and triad at half loss came to 1.3 m)
         open_side = (-1.0 if cfg.rotation == "clockwise" else 1.0) if inside_now and blind else 0.0
-        best_ok: tuple[float, CommandPair] | None = None
-        best_bare: tuple[float, CommandPair] | None = None
-        best_any: tuple[tuple[bool, float], CommandPair] = ((False, -math.inf), (v0, w0))
-        for v in speeds:
-            for w in rates:
-                path = arc(n, e, psi, v, w, times, cn, ce)
-                s_m, c_m, b_m = _margins(cfg, ctx, i, path, team, pl, mt, opening, near, close)
-                # nearest the nominal; a starboard turn wins a tie
-                dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
-                    - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0)
-                if min(s_m, c_m) >= 0.0 and (best_ok is None or dist < best_ok[0]):
-                    best_ok = (dist, (v, w))
-                if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
-                    best_bare = (dist, (v, w))
-                # the team's side lifts the standoff margin only, never the clearance; one that keeps the
-                # bare clearance beats one that does not (module doc)
-                s_side = s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
-                score = (b_m >= 0.0, (s_side if b_m >= 0.0 else min(s_side, b_m)) + 1e-3 * (w > 0.0))
-                if score > best_any[0]:
-                    best_any = (score, (v, w))
-        # every margin; else the standoff and the bare clearance (a stale copy's grown std is no
-        # reason to give up the standoff: family seed 45 drove 45 m from the source holding 80 m
-        # from a teammate last heard 100 s before); else the largest worst of those
-        pick = best_ok[1] if best_ok is not None else best_bare[1] if best_bare is not None else best_any[1]
+        # nearest the nominal; a starboard turn wins a tie
+        cands = [(abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6)
+                  - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0), v, w)
+                 for v in speeds for w in rates]
+        pick = _choose(cands, _Arcs(n, e, psi, times, cn, ce), need, mates_i, open_side, (v0, w0))
         if pick != (v0, w0):
             changed += 1
         out[i] = pick
     return out, changed
+
+
+class _Arcs:
+    """The candidate arcs from one state: the headings of a yaw rate computed once for every speed."""
+
+    def __init__(self, n: float, e: float, psi: float, times: list[float], c_n: float, c_e: float) -> None:
+        self.n, self.e, self.psi, self.times, self.c_n, self.c_e = n, e, psi, times, c_n, c_e
+        self.sp, self.cp = math.sin(psi), math.cos(psi)
+        self.turns: dict[float, list[tuple[float, float]] | None] = {}
+
+    def __call__(self, v: float, w: float) -> Track:
+        turn = self.turns[w] if w in self.turns else self.turns.setdefault(w, _turn(self.psi, w, self.times))
+        return _arc_on(self.n, self.e, self.sp, self.cp, turn, v, w, self.times, self.c_n, self.c_e)
+
+
+def _choose(cands: list[tuple[float, float, float]], path_of: _Arcs, places: Places,
+            mates: Mates, open_side: float, nominal: CommandPair) -> CommandPair:
+    """The candidate (distance from the nominal, v, w) nearest the nominal that keeps every margin;
+    else the nearest that keeps the standoff and the bare clearance (a stale copy's grown std is no
+    reason to give up the standoff: family seed 45 drove 45 m from the source holding 80 m from a
+    teammate last heard 100 s before); else the largest worst of those. A tie goes to the first in
+    ``cands``. The candidates are tried nearest first and each check stops at the first margin that
+    fails, so that only the last rule needs every margin of every candidate."""
+    tracks: dict[int, Track] = {}
+    if all(d == d for d, _v, _w in cands):  # (no NaN: the order is a total one)
+        order = sorted(range(len(cands)), key=lambda q: cands[q][0])
+        for bare in (False, True):
+            for q in order:
+                _d, v, w = cands[q]
+                path = tracks.get(q)
+                if path is None:
+                    path = tracks[q] = path_of(v, w)
+                if _keeps_clear(path, mates, bare) and _keeps_standoff(path, places):
+                    return v, w
+    best_ok: tuple[float, CommandPair] | None = None
+    best_bare: tuple[float, CommandPair] | None = None
+    best_any: tuple[tuple[bool, float], CommandPair] = ((False, -math.inf), nominal)
+    for q, (dist, v, w) in enumerate(cands):
+        path = tracks.get(q) or path_of(v, w)
+        s_m, c_m, b_m = _margins(path, places, mates)
+        if min(s_m, c_m) >= 0.0 and (best_ok is None or dist < best_ok[0]):
+            best_ok = (dist, (v, w))
+        if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
+            best_bare = (dist, (v, w))
+        # the team's side lifts the standoff margin only, never the clearance; one that keeps the
+        # bare clearance beats one that does not (module doc)
+        s_side = s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
+        score = (b_m >= 0.0, (s_side if b_m >= 0.0 else min(s_side, b_m)) + 1e-3 * (w > 0.0))
+        if score > best_any[0]:
+            best_any = (score, (v, w))
+    return best_ok[1] if best_ok is not None else best_bare[1] if best_bare is not None else best_any[1]
