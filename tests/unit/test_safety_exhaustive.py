@@ -7,16 +7,17 @@ out in full (the module doc), on crowded random teams near the source, so that e
 from __future__ import annotations
 
 import math
+from unittest.mock import patch
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vehicle.config.control_config import ControlConfig
+from vehicle.control import safety_choice
 from vehicle.control.interface import CommandPair, Member, SourceBelief
 from vehicle.control.safety import (
     CLOSING_TOLERANCE_M,
     NEAR_MIN_M,
-    OPEN_SIDE_TOLERANCE_M,
     TURN_FRACTIONS,
     _preferred_turn,
     arc,
@@ -114,7 +115,7 @@ def _pick(cfg: ControlConfig, source: SourceBelief | None, team: list[Member], n
             s_m, c_m, b_m = margins(arc(n, e, psi, v, w, times, cn, ce), opening, near)
             dist = abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6) \
                 - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (side * w < 0.0)
-            s_side = s_m + OPEN_SIDE_TOLERANCE_M * (side * w > 0.0)
+            s_side = s_m + safety_choice.OPEN_SIDE_TOLERANCE_M * (side * w > 0.0)
             score = (b_m >= 0.0, (s_side if b_m >= 0.0 else min(s_side, b_m)) + 1e-3 * (w > 0.0))
             scored.append((dist, min(s_m, c_m) >= 0.0, min(s_m, b_m) >= 0.0, score, (v, w)))
     ok = [x for x in scored if x[1]] or [x for x in scored if x[2]]
@@ -144,5 +145,7 @@ def test_the_lazy_filter_picks_what_every_margin_of_every_candidate_picks(
     cov = (src[2], 0.3 * src[2], 0.5 * src[2])
     source = SourceBelief(src[0], src[1], cov, 0.1, -0.05, keep) if has_source else None
     which = list(range(len(team))) if all_filtered else [0]
-    assert filter_commands(CFG, source, team, nominal, which, current, None, blind) == \
-        _reference(CFG, source, team, nominal, which, current, blind)
+    expected = _reference(CFG, source, team, nominal, which, current, blind)
+    assert filter_commands(CFG, source, team, nominal, which, current, None, blind) == expected
+    with patch.object(safety_choice, "SCREEN_GUARD_M", math.inf):  # every screened margin checked in plain floats
+        assert filter_commands(CFG, source, team, nominal, which, current, None, blind) == expected

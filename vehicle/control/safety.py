@@ -57,15 +57,26 @@ spacing.
 
 from __future__ import annotations
 
+import functools
 import math
 
 from vehicle.config.control_config import ControlConfig
 from vehicle.control.interface import CommandPair, Member, SourceBelief
+from vehicle.control.safety_choice import (
+    Arcs,
+    Mates,
+    Places,
+    Track,
+    arc_on,
+    choose,
+    keeps_clear,
+    keeps_standoff,
+    turn_headings,
+)
 
 CLOSING_TOLERANCE_M = 1.0  # "not closing" on a teammate already inside the grown clearance, to within this
 TURN_FRACTIONS = (0.08, 0.2, 0.5, 1.0)  # candidate yaw rates of the filter, as fractions of the limit
 ABEAM_MIN_RAD = math.radians(30.0)  # a teammate more than this off the bow or stern is abeam
-OPEN_SIDE_TOLERANCE_M = 5.0  # opening, nothing keeping every margin: the team's side if its standoff is this near
 NEAR_MIN_M = 10.0  # the nearest the source is assumed on the line of sight, when the range is that uncertain
 
 
@@ -106,34 +117,25 @@ def required_clearance_m(cfg: ControlConfig, std_a_m: float, std_b_m: float) -> 
     return cfg.vehicle_clearance_m + cfg.clearance_sigmas * math.sqrt(std_a_m * std_a_m + std_b_m * std_b_m)
 
 
-def _turn(psi: float, w: float, times: list[float]) -> list[tuple[float, float]] | None:
-    """(sin, cos) of the heading at ``times`` on an arc of yaw rate w; None on a straight line.
-    The same for every speed: the filter's candidates share it."""
-    if abs(w) < 1e-6:
-        return None
-    return [(math.sin(p1), math.cos(p1)) for p1 in (psi + w * t for t in times)]
-
-
-def _arc_on(n: float, e: float, sp: float, cp: float, turn: list[tuple[float, float]] | None, v: float, w: float,
-            times: list[float], c_n: float, c_e: float) -> list[tuple[float, float]]:
-    if turn is None:
-        return [(n + v * t * cp + c_n * t, e + v * t * sp + c_e * t) for t in times]
-    k = v / w
-    return [(n + k * (s1 - sp) + c_n * t, e + k * (cp - c1) + c_e * t) for t, (s1, c1) in zip(times, turn)]
-
-
 def arc(n: float, e: float, psi: float, v: float, w: float, times: list[float], c_n: float = 0.0,
         c_e: float = 0.0) -> list[tuple[float, float]]:
     """Positions at ``times`` (s) on the arc of constant speed v and yaw rate w, plus the current."""
-    return _arc_on(n, e, math.sin(psi), math.cos(psi), _turn(psi, w, times), v, w, times, c_n, c_e)
+    return arc_on(n, e, math.sin(psi), math.cos(psi), turn_headings(psi, w, times), v, w, times, c_n, c_e)
 
 
-Track = list[tuple[float, float]]
-# what one filtered member is checked against: every place the source may be (its path, the range
-# needed at every sample time) and every teammate that can come near (its path, the grown and the
-# bare clearance needed at every sample time, both already capped by "do not close further")
-Places = list[tuple[Track, list[float]]]
-Mates = list[tuple[Track, list[float], list[float]]]
+# The filter runs for the own command and for every teammate's predicted one, each against the
+# same teammates: their arcs and stds are computed once per control period (pure functions of floats)
+@functools.lru_cache(maxsize=256)
+def _nominal_arc(n: float, e: float, psi: float, v: float, w: float, times: tuple[float, ...], c_n: float,
+                 c_e: float) -> Track:
+    return arc(n, e, psi, v, w, list(times), c_n, c_e)
+
+
+@functools.lru_cache(maxsize=256)
+def _stds(pos_std_m: float, copy_std_m: float, growth_mps: float, times: tuple[float, ...]) -> list[float]:
+    """``Member.clearance_std_m`` at every sample time."""
+    p2 = pos_std_m * pos_std_m
+    return [math.sqrt(p2 + c * c) for c in (copy_std_m + growth_mps * t for t in times)]
 
 
 def _mates(cfg: ControlConfig, times: list[float], team: list[Member], i: int, mt: list[int],
@@ -145,66 +147,23 @@ def _mates(cfg: ControlConfig, times: list[float], team: list[Member], i: int, m
     needed now: the tolerance alone let a pair close by it at every control period, down to
     9.9 m); the same holds over the horizon: a copy's std growing over 24 s does not by itself
     make a teammate on a parallel course a conflict, only closing on it does."""
-
-    def stds(m: Member) -> list[float]:  # Member.clearance_std_m at every sample time
-        p2, c0, g = m.pos_std_m * m.pos_std_m, m.copy_std_m, m.copy_growth_mps
-        return [math.sqrt(p2 + c * c) for c in (c0 + g * t for t in times)]
-
+    key = tuple(times)
     mi = team[i]
     nav2 = mi.pos_std_m * mi.pos_std_m
-    std_i = stds(mi)
+    std_i = _stds(mi.pos_std_m, mi.copy_std_m, mi.copy_growth_mps, key)
     base, k = cfg.vehicle_clearance_m, cfg.clearance_sigmas
     out = []
     for j in mt:
         mj = team[j]
         d0 = math.hypot(mi.state[0] - mj.state[0], mi.state[1] - mj.state[1])
         D_bare = base + k * math.sqrt(nav2 + mj.pos_std_m * mj.pos_std_m)
-        grown = [base + k * math.sqrt(si * si + sj * sj) for si, sj in zip(std_i, stds(mj))]
+        grown = [base + k * math.sqrt(si * si + sj * sj) for si, sj in zip(std_i, _stds(mj.pos_std_m, mj.copy_std_m,
+                                                                                    mj.copy_growth_mps, key))]
         lim = max(d0 - CLOSING_TOLERANCE_M, min(d0, grown[0]))
         lim_b = max(d0 - CLOSING_TOLERANCE_M, min(d0, D_bare))
         plain = lim_b if D_bare > lim_b else D_bare
         out.append((paths[j], [lim if D > lim else D for D in grown], [plain] * len(times)))
     return out
-
-
-def _keeps_standoff(path: Track, places: Places) -> bool:
-    """Whether ``path`` keeps every range needed (its worst standoff margin is >= 0; stops at the first that fails)."""
-    for centre, need in places:
-        for (pn, pe), (cn, ce), r in zip(path, centre, need):
-            if math.hypot(pn - cn, pe - ce) - r < 0.0:
-                return False
-    return True
-
-
-def _keeps_clear(path: Track, mates: Mates, bare: bool) -> bool:
-    """Whether ``path`` keeps the grown (or the ``bare``) clearance from every teammate. The
-    teammate it fails first goes to the front of ``mates``: the next candidate likely fails it too."""
-    for q, (track, grown, plain) in enumerate(mates):
-        for (pn, pe), (on, oe), D in zip(path, track, plain if bare else grown):
-            if math.hypot(pn - on, pe - oe) - D < 0.0:
-                if q:
-                    mates.insert(0, mates.pop(q))
-                return False
-    return True
-
-
-def _margins(path: Track, places: Places, mates: Mates) -> tuple[float, float, float]:
-    """(worst standoff margin, worst clearance margin, worst bare clearance margin: the clearance
-    with the navigation stds alone, not the copy's) over the horizon on ``path``."""
-    stand = clear = bare = math.inf
-    for centre, need in places:
-        for (pn, pe), (cn, ce), r in zip(path, centre, need):
-            d = math.hypot(pn - cn, pe - ce) - r
-            if d < stand:
-                stand = d
-    for track, grown, plain in mates:
-        for (pn, pe), (on, oe), D, Db in zip(path, track, grown, plain):
-            d = math.hypot(pn - on, pe - oe)
-            if d - D < clear:
-                clear = d - D
-            if d - Db < bare:
-                bare = d - Db
-    return stand, clear, bare
 
 
 def _preferred_turn(m: Member, mates: list[Member]) -> float:
@@ -272,8 +231,9 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         return out, 0
     planned = paths or {}
     needed = sorted({k for i in which if near_places[i] or near_mates[i] for k in (i, *near_mates[i])})
-    nominal_paths = {k: planned[k] if k in planned else arc(team[k].state[0], team[k].state[1], team[k].state[2],
-                                                             nominal[k][0], nominal[k][1], times, cn, ce)
+    key = tuple(times)
+    nominal_paths = {k: planned[k] if k in planned else _nominal_arc(team[k].state[0], team[k].state[1],
+                                                                      team[k].state[2], *nominal[k], key, cn, ce)
                      for k in needed}
     centres = [[(pn + wn * t, pe + we * t) for t in times] for pn, pe, _pc, _g in places]
     rate = cfg.standoff_open_mps
@@ -287,8 +247,8 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         m = team[i]
         v0, w0 = nominal[i]
         mates_i = _mates(cfg, times, team, i, mt, nominal_paths)
-        keeps_clear = _keeps_clear(nominal_paths[i], mates_i, False)
-        if keeps_clear and _keeps_standoff(nominal_paths[i], [(centres[c], [radii[c][i]] * len(times)) for c in pl]):
+        clear_now = keeps_clear(nominal_paths[i], mates_i, False)
+        if clear_now and keeps_standoff(nominal_paths[i], [(centres[c], [radii[c][i]] * len(times)) for c in pl]):
             continue
         n, e, psi = m.state[0], m.state[1], m.state[2]
         now_r = {c: math.hypot(n - centres[c][0][0], e - centres[c][0][1]) for c in pl}
@@ -313,7 +273,7 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         # fine rates too: a slow predicted drift onto a teammate is met by a gentle correction, not a
         # hard turn that carries the vehicle into another (a copy it may not even have yet)
         rates = [w0, 0.0, *(f * wmax for f in TURN_FRACTIONS), *(-f * wmax for f in TURN_FRACTIONS)]
-        prefer = 1.0 if keeps_clear else _preferred_turn(m, [team[j] for j in mt])
+        prefer = 1.0 if clear_now else _preferred_turn(m, [team[j] for j in mt])
         # opening from inside the standoff before every teammate has been heard from, every
         # vehicle turns the team's way where it can (the way that leaves the source on the side
         # the team circles it): a team launched abreast and close then turns together and keeps
@@ -325,59 +285,8 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         cands = [(abs(w - w0) / wmax + 0.5 * abs(v - v0) / max(vmax - vmin, 1e-6)
                   - 1e-3 * (prefer * (w - w0) > 0.0) + 3.0 * (open_side * w < 0.0), v, w)
                  for v in speeds for w in rates]
-        pick = _choose(cands, _Arcs(n, e, psi, times, cn, ce), need, mates_i, open_side, (v0, w0))
+        pick = choose(cands, Arcs(n, e, psi, times, cn, ce), need, mates_i, open_side, (v0, w0))
         if pick != (v0, w0):
             changed += 1
         out[i] = pick
     return out, changed
-
-
-class _Arcs:
-    """The candidate arcs from one state: the headings of a yaw rate computed once for every speed."""
-
-    def __init__(self, n: float, e: float, psi: float, times: list[float], c_n: float, c_e: float) -> None:
-        self.n, self.e, self.psi, self.times, self.c_n, self.c_e = n, e, psi, times, c_n, c_e
-        self.sp, self.cp = math.sin(psi), math.cos(psi)
-        self.turns: dict[float, list[tuple[float, float]] | None] = {}
-
-    def __call__(self, v: float, w: float) -> Track:
-        turn = self.turns[w] if w in self.turns else self.turns.setdefault(w, _turn(self.psi, w, self.times))
-        return _arc_on(self.n, self.e, self.sp, self.cp, turn, v, w, self.times, self.c_n, self.c_e)
-
-
-def _choose(cands: list[tuple[float, float, float]], path_of: _Arcs, places: Places,
-            mates: Mates, open_side: float, nominal: CommandPair) -> CommandPair:
-    """The candidate (distance from the nominal, v, w) nearest the nominal that keeps every margin;
-    else the nearest that keeps the standoff and the bare clearance (a stale copy's grown std is no
-    reason to give up the standoff: family seed 45 drove 45 m from the source holding 80 m from a
-    teammate last heard 100 s before); else the largest worst of those. A tie goes to the first in
-    ``cands``. The candidates are tried nearest first and each check stops at the first margin that
-    fails, so that only the last rule needs every margin of every candidate."""
-    tracks: dict[int, Track] = {}
-    if all(d == d for d, _v, _w in cands):  # (no NaN: the order is a total one)
-        order = sorted(range(len(cands)), key=lambda q: cands[q][0])
-        for bare in (False, True):
-            for q in order:
-                _d, v, w = cands[q]
-                path = tracks.get(q)
-                if path is None:
-                    path = tracks[q] = path_of(v, w)
-                if _keeps_clear(path, mates, bare) and _keeps_standoff(path, places):
-                    return v, w
-    best_ok: tuple[float, CommandPair] | None = None
-    best_bare: tuple[float, CommandPair] | None = None
-    best_any: tuple[tuple[bool, float], CommandPair] = ((False, -math.inf), nominal)
-    for q, (dist, v, w) in enumerate(cands):
-        path = tracks.get(q) or path_of(v, w)
-        s_m, c_m, b_m = _margins(path, places, mates)
-        if min(s_m, c_m) >= 0.0 and (best_ok is None or dist < best_ok[0]):
-            best_ok = (dist, (v, w))
-        if min(s_m, b_m) >= 0.0 and (best_bare is None or dist < best_bare[0]):
-            best_bare = (dist, (v, w))
-        # the team's side lifts the standoff margin only, never the clearance; one that keeps the
-        # bare clearance beats one that does not (module doc)
-        s_side = s_m + OPEN_SIDE_TOLERANCE_M * (open_side * w > 0.0)
-        score = (b_m >= 0.0, (s_side if b_m >= 0.0 else min(s_side, b_m)) + 1e-3 * (w > 0.0))
-        if score > best_any[0]:
-            best_any = (score, (v, w))
-    return best_ok[1] if best_ok is not None else best_bare[1] if best_bare is not None else best_any[1]
