@@ -7,7 +7,6 @@ out in full (the module doc), on crowded random teams near the source, so that e
 from __future__ import annotations
 
 import math
-from unittest.mock import patch
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -147,5 +146,3 @@ def test_the_lazy_filter_picks_what_every_margin_of_every_candidate_picks(
     which = list(range(len(team))) if all_filtered else [0]
     expected = _reference(CFG, source, team, nominal, which, current, blind)
     assert filter_commands(CFG, source, team, nominal, which, current, None, blind) == expected
-    with patch.object(safety_choice, "SCREEN_GUARD_M", math.inf):  # every screened margin checked in plain floats
-        assert filter_commands(CFG, source, team, nominal, which, current, None, blind) == expected

@@ -4,24 +4,20 @@ arcs they fly. Local NED, metres; headings clockwise from north, rad; times s fr
 The rule (that module's doc): the candidate nearest the nominal that keeps every margin; else
 the nearest that keeps the standoff and the bare clearance; else the largest worst of those.
 Only the last needs the value of every margin; the first two need only whether a candidate keeps
-them. So the candidates are screened all at once with numpy (every candidate against every
-place and teammate at every sample time), and then tried nearest first. A screen margin farther
-than ``SCREEN_GUARD_M`` from zero decides; a nearer one (or NaN) is checked again in plain floats,
-the arithmetic of the last rule, so that the pick is the one the plain-float rule makes, bit for
-bit (numpy's sine and hypot may differ from ``math``'s in the last bits; positions of kilometres
-and arcs of k = v / w up to 3e6 m keep that below 1e-8 m).
+them. So the candidates are tried nearest the nominal first, and each check stops at the first
+margin that fails (the teammate that failed goes first for the next candidate); the first that
+keeps them is the pick. Every margin is the same plain-float arithmetic as in the last rule, so
+the pick is the one the full evaluation makes, bit for bit. (Screening every candidate at once
+in numpy cost as much as this at 8 vehicles: the arrays are 30 x 7 x 13.)
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from vehicle.control.interface import CommandPair
 
 OPEN_SIDE_TOLERANCE_M = 5.0  # opening, nothing keeping every margin: the team's side if its standoff is this near
-SCREEN_GUARD_M = 1e-4  # a screened margin nearer zero than this is checked again in plain floats
 
 Track = list[tuple[float, float]]
 # what one filtered member is checked against: every place the source may be (its path, the range
@@ -60,19 +56,6 @@ class Arcs:
     def __call__(self, v: float, w: float) -> Track:
         turn = self.turns[w] if w in self.turns else self.turns.setdefault(w, turn_headings(self.psi, w, self.times))
         return arc_on(self.n, self.e, self.sp, self.cp, turn, v, w, self.times, self.c_n, self.c_e)
-
-    def screen(self, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """North and east of every candidate (v[c], w[c]) at every sample time after the first, (C, T - 1),
-        in numpy (to within SCREEN_GUARD_M)."""
-        t = np.asarray(self.times[1:])
-        straight = np.abs(w) < 1e-6
-        k = (v / np.where(straight, 1.0, w))[:, None]
-        heading = self.psi + w[:, None] * t
-        vt = v[:, None] * t
-        s = straight[:, None]
-        pn = self.n + np.where(s, vt * self.cp, k * (np.sin(heading) - self.sp)) + self.c_n * t
-        pe = self.e + np.where(s, vt * self.sp, k * (self.cp - np.cos(heading))) + self.c_e * t
-        return pn, pe
 
 
 def keeps_standoff(path: Track, places: Places) -> bool:
@@ -115,36 +98,6 @@ def margins(path: Track, places: Places, mates: Mates) -> tuple[float, float, fl
     return stand, clear, bare
 
 
-def _screened(cands: list[tuple[float, float, float]], arcs: Arcs, places: Places,
-              mates: Mates) -> tuple[np.ndarray, np.ndarray]:
-    """The worst margin of every candidate, in numpy: (standoff and grown clearance, standoff and
-    bare clearance). At t = 0 every candidate is at the vehicle's position (n, e), and a pair
-    nearer than its clearance is held to exactly its range now (a margin of exactly 0): that
-    sample is checked once in plain floats, and a failure there fails every candidate (-inf)."""
-    n, e = arcs.n, arcs.e
-    fails = [False, False]  # at t = 0 (a sample time of 0 is the first: ``sample_times``)
-    for centre, need in places:
-        if math.hypot(n - centre[0][0], e - centre[0][1]) - need[0] < 0.0:
-            fails = [True, True]
-    for track, grown, plain in mates:
-        d = math.hypot(n - track[0][0], e - track[0][1])
-        fails = [fails[0] or d - grown[0] < 0.0, fails[1] or d - plain[0] < 0.0]
-    pn, pe = arcs.screen(np.array([c[1] for c in cands]), np.array([c[2] for c in cands]))
-    worst = np.full(len(cands), np.inf)
-    worst_bare = worst
-    if places:
-        c = np.array([p[0] for p in places])[:, 1:]  # (K, T - 1, 2)
-        d = np.hypot(pn[:, None, :] - c[None, :, :, 0], pe[:, None, :] - c[None, :, :, 1])
-        worst = worst_bare = (d - np.array([p[1] for p in places])[None, :, 1:]).min(axis=(1, 2))
-    if mates:
-        o = np.array([m[0] for m in mates])[:, 1:]  # (J, T - 1, 2)
-        d = np.hypot(pn[:, None, :] - o[None, :, :, 0], pe[:, None, :] - o[None, :, :, 1])
-        worst = np.minimum(worst, (d - np.array([m[1] for m in mates])[None, :, 1:]).min(axis=(1, 2)))
-        worst_bare = np.minimum(worst_bare, (d - np.array([m[2] for m in mates])[None, :, 1:]).min(axis=(1, 2)))
-    return (np.full(len(cands), -np.inf) if fails[0] else worst,
-            np.full(len(cands), -np.inf) if fails[1] else worst_bare)
-
-
 def choose(cands: list[tuple[float, float, float]], arcs: Arcs, places: Places, mates: Mates, open_side: float,
            nominal: CommandPair) -> CommandPair:
     """The candidate (distance from the nominal, v, w) nearest the nominal that keeps every margin;
@@ -156,14 +109,9 @@ def choose(cands: list[tuple[float, float, float]], arcs: Arcs, places: Places, 
     tracks: dict[int, Track] = {}
     if all(d == d for d, _v, _w in cands):  # (no NaN: the order is a total one)
         order = sorted(range(len(cands)), key=lambda q: cands[q][0])
-        for bare, worst in zip((False, True), _screened(cands, arcs, places, mates)):
+        for bare in (False, True):
             for q in order:
-                x = worst[q]
-                if x < -SCREEN_GUARD_M:
-                    continue
                 _d, v, w = cands[q]
-                if x >= SCREEN_GUARD_M:
-                    return v, w
                 path = tracks.get(q)
                 if path is None:
                     path = tracks[q] = arcs(v, w)
