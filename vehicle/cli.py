@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
-from vehicle.commands import EXIT_USAGE, available, load
-from vehicle.config.schema import ConfigError
+# BLAS on one thread unless the environment says otherwise, set before numpy loads it: the matrices
+# here are 2x2 to 5x5 and the arrays' blocks small, below OpenBLAS's threading sizes, so its threads
+# only cost their start (0.04 s CPU of every command's numpy import) and spin on a vehicle's cores
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from vehicle.commands import EXIT_USAGE, available, load  # noqa: E402 (after the BLAS setting)
+from vehicle.config.errors import ConfigError  # noqa: E402
 
 
 def _usage(names: dict[str, str]) -> str:

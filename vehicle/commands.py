@@ -9,12 +9,13 @@ registers ``sim``, ``scenario``, ``plot`` and ``benchmark``. A flight install wi
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import importlib.util
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from vehicle.config.errors import ConfigError
@@ -40,11 +41,18 @@ def lazy_main(module: str, attr: str = "_main") -> Callable[[list[str]], int]:
     return main
 
 
+@functools.lru_cache(maxsize=1)
+def _registered() -> tuple[EntryPoint, ...]:
+    """The group's entry points, read once a process (each read scans every installed
+    distribution's metadata, about 2 ms; ``cotrack --help`` loads every command)."""
+    return tuple(entry_points(group=GROUP))
+
+
 def available() -> dict[str, str]:
     """Command name -> entry-point target, without importing anything. A command whose package
     is not installed (``sim_backend`` on a flight install) is not listed."""
     out = {}
-    for ep in entry_points(group=GROUP):
+    for ep in _registered():
         top = ep.value.split(":")[0].split(".")[0]
         if importlib.util.find_spec(top) is not None:
             out[ep.name] = ep.value
@@ -52,7 +60,7 @@ def available() -> dict[str, str]:
 
 
 def load(name: str) -> Command:
-    for ep in entry_points(group=GROUP):
+    for ep in _registered():
         if ep.name == name:
             cmd = ep.load()
             if not isinstance(cmd, Command):

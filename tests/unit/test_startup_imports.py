@@ -32,3 +32,15 @@ def test_a_short_mission_imports_no_scipy_matplotlib_or_pymavlink(tmp_path: Path
                           f"'--nav', 'topic', '--autopilot', 'topic', '--out', {str(out)!r}]) == 0")
     assert "sim_backend.runner" in mods  # it did run
     assert not [m for m in mods if m.split(".")[0] in ("scipy", "matplotlib", "pymavlink")]
+
+
+def test_help_reads_the_command_registry_once() -> None:
+    # every read of the entry points scans every installed distribution's metadata (about 2 ms);
+    # 'cotrack --help' loads each of the commands
+    out = subprocess.run([sys.executable, "-c", "import contextlib, io, importlib.metadata as md\n"
+                          "import vehicle.commands as c\nreads = []\nreal = c.entry_points\n"
+                          "c.entry_points = lambda **k: reads.append(k) or real(**k)\n"
+                          "from vehicle.cli import main\n"
+                          "with contextlib.redirect_stdout(io.StringIO()):\n    main(['--help'])\nprint(len(reads))"],
+                         capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["1"]

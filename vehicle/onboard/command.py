@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from vehicle.commands import Command, config_error_exit, parser
-from vehicle.config.schema import ConfigError, load_file
+from vehicle.config.errors import ConfigError
 
 
 def _main(argv: list[str]) -> int:
@@ -20,7 +20,8 @@ def _main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     if not a.duration >= 0.0:
         return config_error_exit(ConfigError("--duration", "duration", "a number of seconds >= 0", a.duration))
-    from vehicle.config.vehicle_config import VehicleConfig  # numpy: not for 'cotrack --help'
+    from vehicle.config.schema import load_file  # yaml, numpy: not for 'cotrack --help'
+    from vehicle.config.vehicle_config import VehicleConfig
 
     try:
         cfg = load_file(VehicleConfig, a.config)
