@@ -45,6 +45,7 @@ from typing import Any
 from drivers.autopilot_mavlink import protocol as p
 from drivers.autopilot_mavlink.commands import CommandQueue, Outcome, Step
 from drivers.autopilot_mavlink.config import AutopilotDriverConfig
+from drivers.autopilot_mavlink.report import autopilot_state, finite, finite_command
 from drivers.autopilot_mavlink.setpoints import Measured, SetpointShaper
 from drivers.base import DriverBase, DriverState
 from drivers.mavlink.codec import MavlinkCodec, Message
@@ -52,7 +53,6 @@ from drivers.mavlink.endpoint import MavlinkEndpoint
 from hal.hal import DeviceError, Hal
 from vehicle import topics as T
 from vehicle.bus import Bus
-from vehicle.geo import to_ned
 
 NAN = math.nan
 _TIMED = (p.Attitude, p.SystemTime, p.GlobalPosition, p.LocalPosition)  # stamped with the autopilot's boot time
@@ -245,7 +245,7 @@ class AutopilotDriver(DriverBase):
         meas = Measured(att.heading_rad, lpos.north_m + lpos.velocity_north_mps * age,
                         lpos.east_m + lpos.velocity_east_mps * age, lpos.down_m, gpos.depth_m)
         cmd = self.bus.latest(T.COMMAND)
-        if cmd is None or now - cmd.t_s > self.cfg.stale_command_s or not _finite_cmd(cmd):
+        if cmd is None or now - cmd.t_s > self.cfg.stale_command_s or not finite_command(cmd):
             self.count("setpoint_hold")
             held = self.shaper.heading_sp_rad if self.shaper.started else att.heading_rad
             depth = cmd.depth_m if cmd is not None and math.isfinite(cmd.depth_m) else gpos.depth_m
@@ -254,7 +254,7 @@ class AutopilotDriver(DriverBase):
             speed, rate, heading, depth = cmd.speed_mps, cmd.yaw_rate_rad_s, cmd.heading_rad, cmd.depth_m
         cn = ce = 0.0
         nav = self.bus.latest(T.NAV)
-        if self.cfg.current_compensation and nav is not None and _finite(nav.current_north_mps, nav.current_east_mps):
+        if self.cfg.current_compensation and nav is not None and finite(nav.current_north_mps, nav.current_east_mps):
             cn, ce = nav.current_north_mps, nav.current_east_mps
         sp = self.shaper.update(now, speed, rate, heading, depth, meas, cn, ce)
         self.count("setpoints")
@@ -316,7 +316,7 @@ class AutopilotDriver(DriverBase):
         elif isinstance(ev, p.GlobalPosition):
             self._on_position(ev, now)
         elif isinstance(ev, p.LocalPosition):
-            if _finite(ev.north_m, ev.east_m, ev.down_m, ev.velocity_north_mps, ev.velocity_east_mps):
+            if finite(ev.north_m, ev.east_m, ev.down_m, ev.velocity_north_mps, ev.velocity_east_mps):
                 self.lpos, self._lpos_at_s = ev, now
             else:
                 self.count("bad_values")
@@ -356,7 +356,7 @@ class AutopilotDriver(DriverBase):
 
     def _on_position(self, ev: p.GlobalPosition, now: float) -> None:
         c = self.cfg
-        if not _finite(ev.depth_m, ev.velocity_north_mps, ev.velocity_east_mps):
+        if not finite(ev.depth_m, ev.velocity_north_mps, ev.velocity_east_mps):
             return self.count("bad_values")
         self.gpos = ev
         if c.depth_source:
@@ -382,25 +382,9 @@ class AutopilotDriver(DriverBase):
         self.bus.publish(T.AUTOPILOT_EVENT, T.AutopilotEvent(now, kind, text, severity))
 
     def publish_state(self, now: float) -> None:
-        hb, att, g, gps = self.heartbeat, self.attitude, self.gpos, self.gps
-        north = east = NAN
-        if g is not None and math.isfinite(g.lat_deg) and math.isfinite(g.lon_deg):
-            north, east = to_ned(g.lat_deg, g.lon_deg, *self.datum)
-        vn, ve = (g.velocity_north_mps, g.velocity_east_mps) if g is not None else (NAN, NAN)
-        self.bus.publish(T.AUTOPILOT_STATE, T.AutopilotState(
-            now, self.link_ok, bool(hb and hb.armed), hb.mode if hb else "", hb.system_status if hb else 0,
-            att.roll_rad if att else NAN, att.pitch_rad if att else NAN, att.heading_rad if att else NAN,
-            att.yaw_rate_rad_s if att else NAN, g.depth_m if g else NAN, self.pressure_hpa,
-            g.lat_deg if g else NAN, g.lon_deg if g else NAN, north, east, vn, ve, math.hypot(vn, ve),
-            gps.fix_type if gps else 0, gps.satellites if gps else 0, self._boot_now(now)))
-
-
-def _finite(*xs: float) -> bool:
-    return all(math.isfinite(x) for x in xs)
-
-
-def _finite_cmd(cmd: T.Command) -> bool:
-    return _finite(cmd.speed_mps, cmd.yaw_rate_rad_s, cmd.depth_m) and not math.isinf(cmd.heading_rad)
+        self.bus.publish(T.AUTOPILOT_STATE, autopilot_state(
+            now, self.link_ok, self.heartbeat, self.attitude, self.gpos, self.gps, self.pressure_hpa,
+            self.datum, self._boot_now(now)))
 
 
 def create(cfg: Any, hal: Hal, bus: Bus) -> AutopilotDriver:
