@@ -69,8 +69,7 @@ from vehicle.control.safety_choice import (
     Track,
     arc_on,
     choose,
-    keeps_clear,
-    keeps_standoff,
+    first_failure,
     turn_headings,
 )
 
@@ -247,8 +246,9 @@ def filter_commands(cfg: ControlConfig, source: SourceBelief | None, team: list[
         m = team[i]
         v0, w0 = nominal[i]
         mates_i = _mates(cfg, times, team, i, mt, nominal_paths)
-        clear_now = keeps_clear(nominal_paths[i], mates_i, False)
-        if clear_now and keeps_standoff(nominal_paths[i], [(centres[c], [radii[c][i]] * len(times)) for c in pl]):
+        clear_now = first_failure(nominal_paths[i], [], mates_i, False) is None
+        if clear_now and first_failure(nominal_paths[i], [(centres[c], [radii[c][i]] * len(times)) for c in pl],
+                                       [], False) is None:
             continue
         n, e, psi = m.state[0], m.state[1], m.state[2]
         now_r = {c: math.hypot(n - centres[c][0][0], e - centres[c][0][1]) for c in pl}

@@ -5,8 +5,8 @@ The rule (that module's doc): the candidate nearest the nominal that keeps every
 the nearest that keeps the standoff and the bare clearance; else the largest worst of those.
 Only the last needs the value of every margin; the first two need only whether a candidate keeps
 them. So the candidates are tried nearest the nominal first, and each check stops at the first
-margin that fails (the teammate that failed goes first for the next candidate); the first that
-keeps them is the pick. Every margin is the same plain-float arithmetic as in the last rule, so
+margin that fails (and the next candidate is tried first where the last one failed); the first
+that keeps them is the pick. Every margin is the same plain-float arithmetic as in the last rule, so
 the pick is the one the full evaluation makes, bit for bit. (Screening every candidate at once
 in numpy cost as much as this at 8 vehicles: the arrays are 30 x 7 x 13.)
 """
@@ -53,30 +53,47 @@ class Arcs:
         self.sp, self.cp = math.sin(psi), math.cos(psi)
         self.turns: dict[float, list[tuple[float, float]] | None] = {}
 
+    def _turn(self, w: float) -> list[tuple[float, float]] | None:
+        return self.turns[w] if w in self.turns else self.turns.setdefault(w, turn_headings(self.psi, w, self.times))
+
     def __call__(self, v: float, w: float) -> Track:
-        turn = self.turns[w] if w in self.turns else self.turns.setdefault(w, turn_headings(self.psi, w, self.times))
-        return arc_on(self.n, self.e, self.sp, self.cp, turn, v, w, self.times, self.c_n, self.c_e)
+        return arc_on(self.n, self.e, self.sp, self.cp, self._turn(w), v, w, self.times, self.c_n, self.c_e)
+
+    def fails(self, v: float, w: float, failure: Failure) -> bool:
+        """Whether the arc (v, w) fails where another failed (the same arithmetic as :func:`arc_on`,
+        at that sample alone)."""
+        track, need, k = failure
+        t = self.times[k]
+        if abs(w) < 1e-6:
+            pn, pe = self.n + v * t * self.cp + self.c_n * t, self.e + v * t * self.sp + self.c_e * t
+        else:
+            turn = self.turns.get(w)
+            if turn is not None:
+                s1, c1 = turn[k]
+            else:  # (as turn_headings, at this sample alone)
+                p1 = self.psi + w * t
+                s1, c1 = math.sin(p1), math.cos(p1)
+            r = v / w
+            pn, pe = self.n + r * (s1 - self.sp) + self.c_n * t, self.e + r * (self.cp - c1) + self.c_e * t
+        return math.hypot(pn - track[k][0], pe - track[k][1]) - need[k] < 0.0
 
 
-def keeps_standoff(path: Track, places: Places) -> bool:
-    """Whether ``path`` keeps every range needed (its worst standoff margin is >= 0; stops at the first that fails)."""
+Failure = tuple[Track, list[float], int]  # a path or point, the range needed from it, the sample that failed
+
+
+def first_failure(path: Track, places: Places, mates: Mates, bare: bool) -> Failure | None:
+    """The first sample at which ``path`` comes nearer a place than the range needed, or a teammate
+    than the grown (or the ``bare``) clearance; None if it keeps them all (its worst margins >= 0)."""
     for centre, need in places:
-        for (pn, pe), (cn, ce), r in zip(path, centre, need):
+        for k, ((pn, pe), (cn, ce), r) in enumerate(zip(path, centre, need)):
             if math.hypot(pn - cn, pe - ce) - r < 0.0:
-                return False
-    return True
-
-
-def keeps_clear(path: Track, mates: Mates, bare: bool) -> bool:
-    """Whether ``path`` keeps the grown (or the ``bare``) clearance from every teammate. The
-    teammate it fails first goes to the front of ``mates``: the next candidate likely fails it too."""
-    for q, (track, grown, plain) in enumerate(mates):
-        for (pn, pe), (on, oe), D in zip(path, track, plain if bare else grown):
+                return centre, need, k
+    for track, grown, plain in mates:
+        needed = plain if bare else grown
+        for k, ((pn, pe), (on, oe), D) in enumerate(zip(path, track, needed)):
             if math.hypot(pn - on, pe - oe) - D < 0.0:
-                if q:
-                    mates.insert(0, mates.pop(q))
-                return False
-    return True
+                return track, needed, k
+    return None
 
 
 def margins(path: Track, places: Places, mates: Mates) -> tuple[float, float, float]:
@@ -110,13 +127,18 @@ def choose(cands: list[tuple[float, float, float]], arcs: Arcs, places: Places, 
     if all(d == d for d, _v, _w in cands):  # (no NaN: the order is a total one)
         order = sorted(range(len(cands)), key=lambda q: cands[q][0])
         for bare in (False, True):
+            last: Failure | None = None  # where the last candidate failed: the next likely fails there too
             for q in order:
                 _d, v, w = cands[q]
+                if last is not None and arcs.fails(v, w, last):
+                    continue
                 path = tracks.get(q)
                 if path is None:
                     path = tracks[q] = arcs(v, w)
-                if keeps_clear(path, mates, bare) and keeps_standoff(path, places):
+                failure = first_failure(path, places, mates, bare)
+                if failure is None:
                     return v, w
+                last = failure
     best_ok: tuple[float, CommandPair] | None = None
     best_bare: tuple[float, CommandPair] | None = None
     best_any: tuple[tuple[bool, float], CommandPair] = ((False, -math.inf), nominal)
