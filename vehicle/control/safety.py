@@ -37,7 +37,8 @@ none keeps every margin, the nearest that keeps the standoff and the *bare* clea
 (``vehicle_clearance_m`` plus the navigation stds, without the copies' grown std: a copy
 last heard from minutes ago is no reason to run in on the source); if none keeps those,
 the one that keeps the bare clearance with the best standoff margin, and if none keeps even
-that, the one with the largest worst margin of the two. The bare clearance goes first: the
+that, the one with the largest worst margin of the two (how the choice is made, and the arcs:
+``vehicle.control.safety_choice``). The bare clearance goes first: the
 standoff is grown by the source's uncertainty, and at the first bearings (a range of 150 +-
 80 m) a vehicle 150-220 m from the source is "inside" it; trading the clearance for that
 margin was what the filter did for most of the 40 s before each clearance miss of family
