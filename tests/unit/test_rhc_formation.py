@@ -28,7 +28,8 @@ def _member(vid: int, n: float, e: float, psi: float, copy_std: float = 0.0) -> 
 def test_command_of_is_the_teammates_own_law_on_its_own_estimate() -> None:
     """Vehicle 1 predicts vehicle 2 with a shadow law; vehicle 2 runs its own. Given the inputs
     vehicle 2 has (its estimate, the team in its order, vehicle 1's estimate from a packet), the
-    prediction is vehicle 2's command at every step, through the switch to formation."""
+    prediction is vehicle 2's command at every step of the formation, from the switch on (both
+    switch at the same step); estimating, it is vehicle 1's plan for vehicle 2."""
     b1 = SourceBelief(0.0, 0.0, (16.0, 0.0, 9.0), 0.25, 0.15)
     b2 = SourceBelief(6.0, -4.0, (9.0, 2.0, 12.0), 0.22, 0.20)  # a different estimate
     team1 = [_member(1, -120.0, -110.0, 1.6), _member(2, -140.0, -80.0, 1.2, copy_std=4.0)]
@@ -37,11 +38,12 @@ def test_command_of_is_the_teammates_own_law_on_its_own_estimate() -> None:
     law2.team_velocity[1] = (b1.velocity_north_mps, b1.velocity_east_mps, b1.cov[0] + b1.cov[2])
     modes = []
     for t in np.arange(0.0, 20.0, 1.0):
-        law1.commands(t, b1, team1)
+        mine = law1.commands(t, b1, team1)
         predicted = law1.command_of(t, b2, team1, 1)
         own = law2.commands(t, b2, team2)
         law2.command_of(t, b1, team2, 1)
-        assert predicted == own.commands[0], t
+        assert predicted == (own.commands[0] if own.mode == "formation" else mine.commands[1]), t
+        assert law1.shadows[2].mode == own.mode, t
         modes.append(own.mode)
     assert modes[0] == "estimation" and modes[-1] == "formation"  # the check went through the switch
     # the safety filter sees the teammate on its own plan (moved to where the copy is now)

@@ -13,9 +13,10 @@ since; between solves every vehicle's command is read off the plan.
   teammates' from their packets) agree within ``LINE_AGREEMENT_RAD``. In formation the line
   and the perpendicular the team moves along (away from the source's path: ``e . (p_mean -
   x) > 0``) are made afresh at every solve from those estimates (``_formation_direction``).
-* A teammate's command is predicted with its own law (``command_of``): a shadow of this law
-  per teammate, with its own phase and plan, on the estimate the teammate's packets carry;
-  its plan is the teammate's path in ``planned_paths``, which the safety filter checks.
+* In formation a teammate's command is predicted with its own law (``command_of``): a shadow
+  of this law per teammate, with its own phase and plan, on the estimate the teammate's
+  packets carry; its plan is the teammate's path in ``planned_paths``, which the safety
+  filter checks. Estimating, a teammate flies this vehicle's plan for it.
 * Standoff and clearance are in the objective (``rhc_problem``), with the radii and
   clearances of ``vehicle.control.safety``; the safety filter still checks every command.
 * One sense of rotation: with the circulation field (``control.circulation: field``) its
@@ -87,6 +88,7 @@ class RecedingHorizonLaw:
         # the source velocity each vehicle of the team estimates (own, and the teammates' from their
         # packets), with the trace of that estimate's position covariance (m^2)
         self.team_velocity: dict[int, tuple[float, float, float]] = {}
+        self.last_commands: dict[int, CommandPair] = {}  # the plan's command per vehicle at the last call
 
     # ------------------------------------------------------------------ phase
     def _update_mode(self, t_s: float, source: SourceBelief, team: list[Member]) -> None:
@@ -299,14 +301,17 @@ class RecedingHorizonLaw:
         return out
 
     def command_of(self, t_s: float, source: SourceBelief, team: list[Member], i: int) -> CommandPair:
-        """Teammate ``i``'s command as the teammate computes it: the same law with its own phase,
-        formation direction and plan (a shadow of this one per teammate, kept between calls), on
-        the teammate's own source estimate (the one its packets carry), with the team in the
-        teammate's order (itself first). Without it a teammate's copy moves with this vehicle's
-        plan for it, made on this vehicle's estimate: in formation each vehicle's plan flies the
-        team along its own perpendicular, and a copy parted from its vehicle at up to 0.9 m/s
-        (``moving-source`` seed 3: two perpendiculars 28 degrees apart, a copy 19 m off, the pair
-        0.3 m apart)."""
+        """Teammate ``i``'s command as the teammate computes it. In formation: the same law with
+        its own formation direction and plan (a shadow of this one per teammate, kept between
+        calls), on the teammate's own source estimate (the one its packets carry), with the team
+        in the teammate's order (itself first). Without it a teammate's copy moved with this
+        vehicle's plan for it, made on this vehicle's estimate: in formation each vehicle's plan
+        flew the team along its own perpendicular, and a copy parted from its vehicle at up to
+        0.9 m/s (``moving-source`` seed 3: perpendiculars 28 degrees apart, a copy 19 m off, the
+        pair 0.3 m apart). Estimating, the teammate flies this vehicle's plan for it, as before:
+        the shadow only follows the teammate's phase (it solves nothing), so the estimation
+        phase costs no more solves (a shadow solve there doubled the CPU of an RHC mission).
+        Call after :meth:`commands` for the same ``t_s``."""
         m = team[i]
         shadow = self.shadows.get(m.vehicle_id)
         if shadow is None:
@@ -314,6 +319,12 @@ class RecedingHorizonLaw:
         order = [m, *(x for k, x in enumerate(team) if k != i)]
         self.team_velocity[m.vehicle_id] = _velocity_entry(source)
         shadow.team_velocity = dict(self.team_velocity)
+        if shadow.mode == "estimation":
+            if shadow.t_start is None:
+                shadow.t_start = t_s
+            shadow._update_mode(t_s, source, order)
+            if shadow.mode == "estimation":
+                return self.last_commands[m.vehicle_id]
         return shadow.commands(t_s, source, order).commands[0]
 
     # ------------------------------------------------------------------ the law
@@ -340,6 +351,7 @@ class RecedingHorizonLaw:
         for m in team:
             v, w = self.plan[m.vehicle_id]
             out.append((float(v[k]), float(w[k])))
+        self.last_commands = {m.vehicle_id: c for m, c in zip(team, out)}
         poses = [(m.state[0], m.state[1], m.state[2]) for m in team]
         ln_j = Information(sensor_terms(source.north_m, source.east_m, poses, self.settings), self.cfg.prior_std_m).ln_j
         pg = self.last_result.pg_inf if self.last_result is not None else math.nan
