@@ -12,7 +12,6 @@ from __future__ import annotations
 import sys
 
 from vehicle.commands import EXIT_USAGE, Command, parser
-from vehicle.comms.keyfile import write_key
 
 
 def _main(argv: list[str]) -> int:
@@ -20,6 +19,8 @@ def _main(argv: list[str]) -> int:
     p.add_argument("file", help="where to write the key, e.g. team.key")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     a = p.parse_args(argv)
+    from vehicle.comms.keyfile import write_key  # here, not at import: `cotrack --help` loads every command
+
     try:
         write_key(a.file, force=a.force)
     except FileExistsError:
