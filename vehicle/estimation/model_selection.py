@@ -35,7 +35,8 @@ from vehicle.config.vehicle_config import TrackerConfig
 from vehicle.estimation.bearing_model import NoiseModel
 from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.source_model import ConstantVelocitySource, RandomWalkSource
-from vehicle.estimation.tracker import FusionOutcome, Hypothesis, MirrorTracker
+from vehicle.estimation.tracker import Hypothesis, MirrorTracker
+from vehicle.estimation.tracker_fusion import FusionOutcome
 
 MODELS = ("random_walk", "constant_velocity", "auto")
 

@@ -34,10 +34,12 @@ import numpy as np
 from vehicle.config.vehicle_config import TrackerConfig
 from vehicle.estimation import fusion as fu
 from vehicle.estimation import model_error as me
+from vehicle.estimation import tracker_fusion
 from vehicle.estimation.bearing_model import NoiseModel, variance
 from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.gekf import GekfSettings, UpdateResult, negative_log_likelihood, update
 from vehicle.estimation.source_model import RandomWalkSource, SourceModel
+from vehicle.estimation.tracker_fusion import FusionOutcome
 from vehicle.geometry import wrap_pi
 
 HOLD_AGAIN = 3.0  # a released velocity is held again when the position std exceeds this times the release std
@@ -52,15 +54,6 @@ class Hypothesis:
     log_likelihood: float = 0.0
     updates: int = 0
     velocity_free: bool = False  # constant velocity: the velocity is no longer held (MirrorTracker._hold)
-
-
-@dataclass(frozen=True, slots=True)
-class FusionOutcome:
-    senders: tuple[int, ...]
-    rejected: tuple[int, ...]
-    shift_m: float
-    resolved_by: int | None
-    adopted_from: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -359,85 +352,7 @@ class MirrorTracker:
         self.resolved_side = hyp.side
         self.resolved_how = how
 
-    # ------------------------------------------------------------------ fusion (eq. 5)
-    def _distance(self, hyp: Hypothesis, est: TeammateEstimate) -> float:
-        return fu.distance(hyp.x, hyp.P, est)
-
+    # ------------------------------------------------------------------ fusion (eq. 5): tracker_fusion.py
     def fuse(self, estimates: list[TeammateEstimate]) -> FusionOutcome:
-        """Fuse every gated teammate estimate into the reported hypothesis (``cfg.fusion``:
-        covariance intersection, the paper's mean, or the information sum). A resolved
-        teammate estimate consistent with one mirror hypothesis only resolves the side
-        first; then the estimates within the gate are fused, an unresolved one (the likelier
-        of two mirror images) only into an own estimate whose position std is below
-        ``unresolved_fusion_max_std_m`` (measured, claytor-lake at 0.3 m/s seed 5: a 128 m
-        pull of a 70 m-std estimate that lost the source)."""
-        reported = self.best()
-        own_P = reported.P if reported is not None else None
-        estimates = sorted((fu.align(e, self.source, self.t_s, own_P) for e in estimates), key=lambda e: e.sender)
-        resolved_by: int | None = None
-        if len(self.hypotheses) == 2 and not self.resolved_side:
-            for est in estimates:
-                if not est.side_resolved:
-                    continue
-                d = [self._distance(h, est) for h in self.hypotheses]
-                gate = self.cfg.fusion_gate_sigma
-                i_best = 0 if d[0] <= d[1] else 1
-                if d[i_best] <= gate < d[1 - i_best]:
-                    self._keep(self.hypotheses[i_best], "teammate")
-                    resolved_by = est.sender
-                    break
-        own = self.best()
-        if own is None or not estimates:
-            return FusionOutcome((), tuple(e.sender for e in estimates), 0.0, resolved_by)
-        used, dropped = [], []
-        # a teammate's unresolved estimate may be the mirror image: only into a mature own estimate
-        mature = own.P[0][0] + own.P[1][1] <= self.cfg.unresolved_fusion_max_std_m ** 2
-        for est in estimates:
-            if (not self.resolved_side or not (est.side_resolved or mature)
-                    or self._distance(own, est) > self.cfg.fusion_gate_sigma):
-                dropped.append(est.sender)
-            else:
-                used.append(est)
-        if not used:
-            adopted = self._maybe_adopt([e for e in estimates if e.side_resolved])
-            if adopted and resolved_by is None and self.resolved_how == "teammate":
-                resolved_by = adopted
-            return FusionOutcome((), tuple(dropped), 0.0, resolved_by, adopted)
-        x0, x1 = own.x[0], own.x[1]
-        self._combine(own, used)
-        return FusionOutcome(tuple(e.sender for e in used), tuple(dropped),
-                             math.hypot(own.x[0] - x0, own.x[1] - x1), resolved_by)
-
-    def _combine(self, own: Hypothesis, used: list[TeammateEstimate]) -> None:
-        x, P = fu.combine(self.cfg.fusion, own.x, own.P, used, self.cfg.ci_criterion)  # type: ignore[arg-type]
-        self._hold(own, x, P)
-
-    def _maybe_adopt(self, candidates: list[TeammateEstimate]) -> int:
-        """Re-acquisition: a teammate's estimate that the gate dropped replaces the own one
-        if it explains this vehicle's own recent bearings much better (by
-        ``adopt_nll_margin``). Returns the teammate's id, or 0."""
-        own = self.best()
-        if own is None or not candidates:
-            return 0
-        best_id, best_est = 0, None
-        now = self.t_s if self.t_s is not None else -math.inf
-        if now - self.last_update_t_s > self.cfg.stale_estimate_s:
-            # no own bearing for a while (out of detection range): the own estimate has no
-            # support left, a teammate's resolved one has; take the most certain of them
-            best_est = min(candidates, key=lambda e: e.P[0][0] + e.P[1][1])
-            best_id = best_est.sender
-        elif len(self.memory) >= self.cfg.bearing_memory // 2:
-            best_nll = self.memory_nll(own.x) - self.cfg.adopt_nll_margin
-            for est in candidates:
-                nll = self.memory_nll(est.x)
-                if nll < best_nll:
-                    best_id, best_nll, best_est = est.sender, nll, est
-        if best_est is None:
-            return 0
-        self._hold(own, *fu.adopted(own.x, own.P, best_est))
-        if not self.resolved_side:
-            self._keep(own, "teammate")
-        else:
-            self.resolved_how = "teammate_reacquired"
-        self.adoptions += 1
-        return best_id
+        """Fuse the teammates' estimates (:func:`vehicle.estimation.tracker_fusion.fuse`)."""
+        return tracker_fusion.fuse(self, estimates)
