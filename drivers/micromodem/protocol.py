@@ -28,10 +28,11 @@ from types import MappingProxyType
 from typing import Any, Self
 
 from . import nmea, sentences
+from .fields import check_field_count, decode_field, decode_named, encode_values
 from .nmea import *  # noqa: F403 -- re-export: errors, framing, splitter, codecs
 from .nmea import BOOL, DATE, DATE_TIME, FLOAT, INT, TIME_OF_DAY_4, TIME_OF_DAY_6, UINT, FieldCodec, optional
 from .sentences import *  # noqa: F403 -- re-export: the sentence base and the simple sentences
-from .sentences import Sentence, UnknownSentence, check_field_count, decode_field, decode_named, encode_values
+from .sentences import Sentence, UnknownSentence
 
 # ----------------------------------------------------------------------------- ranging (§5)
 
