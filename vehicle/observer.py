@@ -71,6 +71,18 @@ def unpredictable(cfg: ObserverConfig, tracking: bool, tracking_since_s: float, 
     return not tracking or t_s - tracking_since_s < cfg.young_track_s
 
 
+def guarded(cfg: ObserverConfig, std_m: float, growth_mps: float, age_s: float,
+            is_unpredictable: bool) -> tuple[float, float]:
+    """The (std m, growth m/s) the safety filter keeps clear of a copy with (module doc): the
+    learnt ``std_m`` and ``growth_mps``, and for an unpredictable teammate at least ``copy_std_m``
+    grown at ``unpredictable_growth_mps`` over ``age_s`` since its last packet. The observer
+    asks it of its copies, the pilot of its self-copy."""
+    if not is_unpredictable:
+        return std_m, growth_mps
+    return (max(std_m, cfg.copy_std_m + cfg.unpredictable_growth_mps * age_s),
+            max(growth_mps, cfg.unpredictable_growth_mps))
+
+
 class TeamObserver:
     def __init__(self, cfg: ObserverConfig, dynamics: Dynamics) -> None:
         self.cfg = cfg
@@ -111,19 +123,17 @@ class TeamObserver:
         """The std the safety filter keeps clear with, m: :meth:`pos_std_m`, and for an
         unpredictable teammate at least ``copy_std_m`` grown at ``unpredictable_growth_mps``
         since its last packet (module doc)."""
-        c = self.copies[vehicle_id]
-        std = self.pos_std_m(vehicle_id, t_s)
-        if self.unpredictable(vehicle_id, t_s):
-            since = c.std_t_s if c.last_packet_t_s is None else c.last_packet_t_s
-            std = max(std, self.cfg.copy_std_m + self.cfg.unpredictable_growth_mps * max(0.0, t_s - since))
-        return std
+        return self._guarded(vehicle_id, t_s)[0]
 
     def guard_growth_mps(self, vehicle_id: int, t_s: float) -> float:
         """How fast that std grows at ``t_s``, m/s."""
-        g = self.copies[vehicle_id].growth_mps
-        if self.unpredictable(vehicle_id, t_s):
-            g = max(g, self.cfg.unpredictable_growth_mps)
-        return g
+        return self._guarded(vehicle_id, t_s)[1]
+
+    def _guarded(self, vehicle_id: int, t_s: float) -> tuple[float, float]:
+        c = self.copies[vehicle_id]
+        since = c.std_t_s if c.last_packet_t_s is None else c.last_packet_t_s
+        return guarded(self.cfg, self.pos_std_m(vehicle_id, t_s), c.growth_mps, max(0.0, t_s - since),
+                       self.unpredictable(vehicle_id, t_s))
 
     def advance(self, vehicle_id: int, speed_cmd: float, yaw_rate_cmd: float, t_s: float, duration_s: float,
                 current_n: float = 0.0, current_e: float = 0.0) -> None:

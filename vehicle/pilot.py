@@ -50,7 +50,7 @@ from vehicle.estimation.fusion import TeammateEstimate
 from vehicle.estimation.model_selection import Tracker
 from vehicle.geometry import wrap_pi
 from vehicle.mission import Mission
-from vehicle.observer import TeamObserver, unpredictable
+from vehicle.observer import TeamObserver, guarded, unpredictable
 
 TRANSIT_HEADING_GAIN = 0.3  # rad/s per rad of heading error while in transit or search
 REFRAME_MIN_M = 2.0  # a frame shift this large leaves part of itself as own position uncertainty
@@ -267,11 +267,11 @@ class Pilot:
         age = max(0.0, now - self.self_copy_t_s)
         me = Member(self.cfg.id, self.self_copy, team[0].pos_std_m, oc.copy_std_m + oc.copy_std_growth_mps * age,
                     oc.copy_std_growth_mps)
-        growth = oc.copy_std_growth_mps  # as the teammates' observers grow it for their filters (vehicle.observer)
-        if unpredictable(oc, self.sent_tracking, self.sent_tracking_since_s, now):
-            growth = max(growth, oc.unpredictable_growth_mps)
+        # as the teammates' observers grow it for their filters (vehicle.observer)
+        std, growth = guarded(oc, me.copy_std_m, me.copy_growth_mps, age,
+                              unpredictable(oc, self.sent_tracking, self.sent_tracking_since_s, now))
         view = [me, *team[1:]]
-        view_guard = [replace(me, copy_std_m=oc.copy_std_m + growth * age, copy_growth_mps=growth), *guard[1:]]
+        view_guard = [replace(me, copy_std_m=std, copy_growth_mps=growth), *guard[1:]]
         sent = self._sent_belief(now)
         predict = getattr(self.law, "command_of", None)
         if self.sent_tracking and sent is not None and predict is not None:
